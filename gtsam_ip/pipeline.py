@@ -23,13 +23,13 @@ from gtsam_ip.eval.report import MapEvaluation, evaluate_camera_trajectory
 from gtsam_ip.frontend.config import FrontendConfig
 from gtsam_ip.frontend.extractor import FrontEnd
 from gtsam_ip.frontend.measurements import FrameMeasurements
-from gtsam_ip.io.frame import RGBDFrame
 from gtsam_ip.mapping.config import MapConfig
 from gtsam_ip.mapping.object_map import ObjectMap
 from gtsam_ip.registration.config import RegistrationConfig
 from gtsam_ip.registration.ransac import refine_on_inliers
 from gtsam_ip.registration.register import register_frame
 from gtsam_ip.registration.types import RegistrationResult
+from gtsam_ip.types import RGBDFrame
 
 log = logging.getLogger(__name__)
 

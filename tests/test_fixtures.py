@@ -9,8 +9,8 @@ from pathlib import Path
 
 import pytest
 
+from gtsam_ip.fixtures import compare_fixture, load_manifest, run_fixture
 from gtsam_ip.mapping.compare import Tolerances, compare_maps
-from gtsam_ip.mapping.fixtures import compare_fixture, load_manifest, run_fixture
 from gtsam_ip.mapping.object_map import ObjectMap
 from gtsam_ip.mapping.persistence import load_map
 

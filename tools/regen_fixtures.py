@@ -24,7 +24,7 @@ FIXTURES = {
 
 
 def main() -> int:
-    from gtsam_ip.mapping.fixtures import compare_fixture, run_fixture, write_fixture
+    from gtsam_ip.fixtures import compare_fixture, run_fixture, write_fixture
     from gtsam_ip.paths import REPO_ROOT
     from gtsam_ip.pipeline import PipelineConfig
 

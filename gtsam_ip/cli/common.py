@@ -67,8 +67,8 @@ def add_read_options(parser: argparse.ArgumentParser) -> None:
 
 
 def read_options(args: argparse.Namespace):
-    from gtsam_ip.io.frame import Intrinsics
     from gtsam_ip.io.source import ReadOptions
+    from gtsam_ip.types import Intrinsics
 
     intr = None
     if args.intrinsics is not None:

@@ -31,7 +31,7 @@ from gtsam_ip.frontend.measurements import (
 )
 from gtsam_ip.frontend.planes import fit_planes, label_plane_pixels, organized_cloud
 from gtsam_ip.frontend.segmentation import segment_grid, upsample_labels
-from gtsam_ip.io.frame import RGBDFrame
+from gtsam_ip.types import RGBDFrame
 
 log = logging.getLogger(__name__)
 

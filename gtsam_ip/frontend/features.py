@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 
 from gtsam_ip.frontend.config import FrontendConfig
-from gtsam_ip.io.frame import Intrinsics
+from gtsam_ip.types import Intrinsics
 
 log = logging.getLogger(__name__)
 

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from gtsam_ip.io.frame import Intrinsics, RGBDFrame
+from gtsam_ip.types import Intrinsics, RGBDFrame
 
 
 @dataclass

@@ -20,7 +20,7 @@ import numpy as np
 
 from gtsam_ip.frontend.config import FrontendConfig
 from gtsam_ip.geometry import normalize_plane
-from gtsam_ip.io.frame import Intrinsics
+from gtsam_ip.types import Intrinsics
 
 log = logging.getLogger(__name__)
 

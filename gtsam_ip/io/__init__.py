@@ -1,14 +1,5 @@
 """RGB-D sequence I/O: the data model, the source interface and the format registry."""
 
-from gtsam_ip.io.frame import (
-    DEFAULT_FRAME_ID,
-    FETCH_HEAD_CAMERA,
-    FrameGroundTruth,
-    Intrinsics,
-    ObjectInfo,
-    RGBDFrame,
-    SequenceGroundTruth,
-)
 from gtsam_ip.io.registry import (
     FORMATS,
     WRITABLE_FORMATS,
@@ -18,6 +9,15 @@ from gtsam_ip.io.registry import (
     write_sequence,
 )
 from gtsam_ip.io.source import ReadOptions, SequenceSource, SequenceWriter, WriteOptions
+from gtsam_ip.types import (
+    DEFAULT_FRAME_ID,
+    FETCH_HEAD_CAMERA,
+    FrameGroundTruth,
+    Intrinsics,
+    ObjectInfo,
+    RGBDFrame,
+    SequenceGroundTruth,
+)
 
 __all__ = [
     "DEFAULT_FRAME_ID",

@@ -2,7 +2,7 @@
 
 The functions work on the fields of a message (bytes, sizes, encoding strings), not
 on message objects, so they are independent of rosbags and of ROS1/ROS2 spelling.
-Decoders return the data model's arrays (:mod:`gtsam_ip.io.frame`): RGB as
+Decoders return the data model's arrays (:mod:`gtsam_ip.types`): RGB as
 ``(H, W, 3)`` uint8 in RGB order, depth as ``(H, W)`` float32 metres with NaN where
 invalid, instance masks as ``(H, W)`` int32 with -1 where no object. Every returned
 array is a fresh, writeable copy (rosbags deserializes into read-only views).

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from gtsam_ip.errors import FormatError, InputError
-from gtsam_ip.io.frame import Intrinsics
+from gtsam_ip.types import Intrinsics
 
 
 def _imread(path: Path) -> np.ndarray:

@@ -20,7 +20,7 @@ import numpy as np
 
 from gtsam_ip.errors import InputError
 from gtsam_ip.io.atomic import write_text_atomic
-from gtsam_ip.io.frame import Intrinsics
+from gtsam_ip.types import Intrinsics
 
 _OURS = ("fx", "fy", "cx", "cy")
 

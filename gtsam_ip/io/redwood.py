@@ -17,10 +17,10 @@ from typing import Any
 import numpy as np
 
 from gtsam_ip.errors import ConfigError, FormatError, InputError
-from gtsam_ip.io.frame import DEFAULT_FRAME_ID, FrameGroundTruth, Intrinsics, RGBDFrame
 from gtsam_ip.io.images import check_image_size, read_depth_image, read_rgb_image
 from gtsam_ip.io.intrinsics_file import load_intrinsics
 from gtsam_ip.io.source import ReadOptions, SequenceSource
+from gtsam_ip.types import DEFAULT_FRAME_ID, FrameGroundTruth, Intrinsics, RGBDFrame
 
 log = logging.getLogger(__name__)
 

@@ -12,8 +12,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from gtsam_ip.errors import FormatError, InputError
-from gtsam_ip.io.frame import RGBDFrame, SequenceGroundTruth
 from gtsam_ip.io.source import ReadOptions, SequenceSource, SequenceWriter, WriteOptions
+from gtsam_ip.types import RGBDFrame, SequenceGroundTruth
 
 
 @dataclass(frozen=True)

@@ -42,15 +42,15 @@ from gtsam_ip.errors import ConfigError, FormatError, InputError, OutputError
 from gtsam_ip.geometry import T_from_xyz_quat, T_to_xyz_quat
 from gtsam_ip.io import codecs
 from gtsam_ip.io.atomic import atomic_output
-from gtsam_ip.io.frame import (
+from gtsam_ip.io.intrinsics_file import load_intrinsics
+from gtsam_ip.io.source import ReadOptions, SequenceSource, SequenceWriter, WriteOptions
+from gtsam_ip.io.tum_trajectory import associate
+from gtsam_ip.types import (
     FrameGroundTruth,
     Intrinsics,
     RGBDFrame,
     SequenceGroundTruth,
 )
-from gtsam_ip.io.intrinsics_file import load_intrinsics
-from gtsam_ip.io.source import ReadOptions, SequenceSource, SequenceWriter, WriteOptions
-from gtsam_ip.io.tum_trajectory import associate
 
 log = logging.getLogger(__name__)
 

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from gtsam_ip.io.frame import Intrinsics, RGBDFrame, SequenceGroundTruth
+from gtsam_ip.types import Intrinsics, RGBDFrame, SequenceGroundTruth
 
 
 @dataclass(frozen=True)

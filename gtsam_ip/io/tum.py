@@ -24,14 +24,6 @@ import numpy as np
 
 from gtsam_ip.errors import ConfigError, FormatError, InputError, OutputError
 from gtsam_ip.io.atomic import atomic_output
-from gtsam_ip.io.frame import (
-    DEFAULT_FRAME_ID,
-    FrameGroundTruth,
-    Intrinsics,
-    ObjectInfo,
-    RGBDFrame,
-    SequenceGroundTruth,
-)
 from gtsam_ip.io.images import (
     check_image_size,
     depth_to_raw,
@@ -52,6 +44,14 @@ from gtsam_ip.io.tum_trajectory import (
     read_stamped_rows,
     read_tum_trajectory_ns,
     trajectory_text,
+)
+from gtsam_ip.types import (
+    DEFAULT_FRAME_ID,
+    FrameGroundTruth,
+    Intrinsics,
+    ObjectInfo,
+    RGBDFrame,
+    SequenceGroundTruth,
 )
 
 log = logging.getLogger(__name__)

@@ -13,7 +13,7 @@ import gtsam
 import numpy as np
 
 from gtsam_ip.geometry import pose_delta
-from gtsam_ip.io.frame import Intrinsics
+from gtsam_ip.types import Intrinsics
 
 
 @dataclass(frozen=True)

@@ -21,8 +21,8 @@ import gtsam
 import numpy as np
 
 from gtsam_ip.depth_model import axial_sigma_m
-from gtsam_ip.io.frame import Intrinsics
 from gtsam_ip.mapping.config import MapConfig
+from gtsam_ip.types import Intrinsics
 
 
 def depth_sigma_m(z: np.ndarray | float, config: MapConfig) -> np.ndarray | float:

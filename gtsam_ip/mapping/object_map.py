@@ -43,12 +43,12 @@ from gtsam.symbol_shorthand import L, P, X
 
 from gtsam_ip.frontend.measurements import FrameMeasurements
 from gtsam_ip.geometry import inv_T, normalize_plane, transform_points
-from gtsam_ip.io.frame import Intrinsics
 from gtsam_ip.mapping import model as model_lib
 from gtsam_ip.mapping import noise_models
 from gtsam_ip.mapping.config import MapConfig
 from gtsam_ip.mapping.keyframe import Keyframe, KeyframePolicy
 from gtsam_ip.registration.types import LandmarkView, RegistrationResult
+from gtsam_ip.types import Intrinsics
 
 log = logging.getLogger(__name__)
 

@@ -28,7 +28,6 @@ import numpy as np
 
 from gtsam_ip.errors import ConfigError, InputError
 from gtsam_ip.io.atomic import atomic_output
-from gtsam_ip.io.frame import Intrinsics
 from gtsam_ip.mapping.config import MapConfig
 from gtsam_ip.mapping.keyframe import Keyframe
 from gtsam_ip.mapping.object_map import (
@@ -38,6 +37,7 @@ from gtsam_ip.mapping.object_map import (
     TrajectoryRecord,
     stack_descriptors,
 )
+from gtsam_ip.types import Intrinsics
 
 FORMAT_VERSION = 1
 _PLANE_CHR = ord("p")

@@ -26,7 +26,7 @@ import numpy as np
 
 from gtsam_ip.errors import ConfigError
 from gtsam_ip.geometry import T_from_xyz_rpy, make_T
-from gtsam_ip.io.frame import Intrinsics
+from gtsam_ip.types import Intrinsics
 
 log = logging.getLogger(__name__)
 

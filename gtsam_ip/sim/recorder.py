@@ -28,7 +28,6 @@ from scipy.spatial.transform import Rotation, Slerp
 
 from gtsam_ip.errors import ConfigError
 from gtsam_ip.geometry import pose_delta
-from gtsam_ip.io.frame import DEFAULT_FRAME_ID, RGBDFrame, SequenceGroundTruth
 from gtsam_ip.sim.noise import NoiseConfig
 from gtsam_ip.sim.scene import (
     DEFAULT_TRAJECTORY_RATE_HZ,
@@ -38,6 +37,7 @@ from gtsam_ip.sim.scene import (
     load_scene,
 )
 from gtsam_ip.sim.world import World, WorldConfig, push_render_steps
+from gtsam_ip.types import DEFAULT_FRAME_ID, RGBDFrame, SequenceGroundTruth
 
 log = logging.getLogger(__name__)
 

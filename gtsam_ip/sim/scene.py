@@ -29,7 +29,7 @@ import numpy as np
 from gtsam_ip.config import load_strict_yaml
 from gtsam_ip.errors import ConfigError, SceneError
 from gtsam_ip.geometry import T_from_xyz_rpy, make_T
-from gtsam_ip.io.frame import FETCH_HEAD_CAMERA, Intrinsics
+from gtsam_ip.types import FETCH_HEAD_CAMERA, Intrinsics
 
 #: Prefix of asset paths inside the pybullet_data package (``pybullet_data:duck.obj``).
 PYBULLET_DATA_PREFIX = "pybullet_data:"

@@ -30,10 +30,10 @@ import numpy as np
 from gtsam_ip.config import ConfigSection, FieldValueError, bounded
 from gtsam_ip.errors import ConfigError, SceneError
 from gtsam_ip.geometry import T_from_xyz_quat, T_to_xyz_quat
-from gtsam_ip.io.frame import DEFAULT_FRAME_ID, FrameGroundTruth, ObjectInfo, RGBDFrame
 from gtsam_ip.sim import camera, meshes, textures
 from gtsam_ip.sim.noise import NoiseConfig, SensorNoise
 from gtsam_ip.sim.scene import ObjectSpec, PushSpec, Scene, TextureSpec
+from gtsam_ip.types import DEFAULT_FRAME_ID, FrameGroundTruth, ObjectInfo, RGBDFrame
 
 log = logging.getLogger(__name__)
 

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from gtsam_ip.geometry import make_T
-from gtsam_ip.io.frame import FETCH_HEAD_CAMERA, FrameGroundTruth, Intrinsics, RGBDFrame
+from gtsam_ip.types import FETCH_HEAD_CAMERA, FrameGroundTruth, Intrinsics, RGBDFrame
 
 TABLE_ID = -2
 WALL_ID = -3

@@ -11,7 +11,7 @@ from gtsam_ip.frontend.features import (
     depth_at_keypoints,
     fit_keypoint_depth,
 )
-from gtsam_ip.io.frame import FETCH_HEAD_CAMERA
+from gtsam_ip.types import FETCH_HEAD_CAMERA
 
 from .synthetic import Scene, render, table_scene
 

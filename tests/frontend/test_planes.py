@@ -14,7 +14,7 @@ from gtsam_ip.frontend.planes import (
     organized_cloud,
     orient_plane,
 )
-from gtsam_ip.io.frame import FETCH_HEAD_CAMERA
+from gtsam_ip.types import FETCH_HEAD_CAMERA
 
 from .synthetic import Box, Scene, render, table_plane_cam, table_scene, wall_plane_cam
 

@@ -7,7 +7,7 @@ import numpy as np
 from gtsam_ip.frontend.config import FrontendConfig
 from gtsam_ip.frontend.planes import fit_planes, label_plane_pixels, organized_cloud
 from gtsam_ip.frontend.segmentation import euclidean_clusters, segment_grid, upsample_labels
-from gtsam_ip.io.frame import Intrinsics
+from gtsam_ip.types import Intrinsics
 
 from .synthetic import Box, render, table_scene
 

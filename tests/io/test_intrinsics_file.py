@@ -8,12 +8,12 @@ import open3d as o3d
 import pytest
 
 from gtsam_ip.errors import InputError
-from gtsam_ip.io.frame import Intrinsics
 from gtsam_ip.io.intrinsics_file import (
     load_intrinsics,
     open3d_intrinsic_document,
     save_intrinsics,
 )
+from gtsam_ip.types import Intrinsics
 
 CAMERA = Intrinsics(fx=554.257, fy=553.5, cx=320.5, cy=240.25, width=640, height=480)
 

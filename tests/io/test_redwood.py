@@ -12,10 +12,10 @@ from scipy.spatial.transform import Rotation
 
 from gtsam_ip.errors import ConfigError, FormatError, InputError
 from gtsam_ip.geometry import inv_T
-from gtsam_ip.io.frame import Intrinsics
 from gtsam_ip.io.redwood import RedwoodSource, natural_key, read_trajectory_log
 from gtsam_ip.io.registry import detect_format, open_sequence
 from gtsam_ip.io.source import ReadOptions
+from gtsam_ip.types import Intrinsics
 
 W, H = 64, 48
 CAMERA = Intrinsics(fx=52.5, fy=53.0, cx=31.5, cy=23.5, width=W, height=H)

@@ -23,13 +23,6 @@ from rosbags.rosbag2 import Writer as Ros2Writer
 from gtsam_ip.errors import ConfigError, FormatError, InputError, OutputError
 from gtsam_ip.geometry import T_from_xyz_rpy
 from gtsam_ip.io import codecs
-from gtsam_ip.io.frame import (
-    FrameGroundTruth,
-    Intrinsics,
-    ObjectInfo,
-    RGBDFrame,
-    SequenceGroundTruth,
-)
 from gtsam_ip.io.registry import detect_format, open_sequence, write_sequence
 from gtsam_ip.io.rosbag import (
     BagSource,
@@ -41,6 +34,13 @@ from gtsam_ip.io.rosbag import (
     ros2_typestore,
 )
 from gtsam_ip.io.source import ReadOptions, WriteOptions
+from gtsam_ip.types import (
+    FrameGroundTruth,
+    Intrinsics,
+    ObjectInfo,
+    RGBDFrame,
+    SequenceGroundTruth,
+)
 
 STORAGES = ["ros1", "mcap", "sqlite3"]
 SUFFIX = {"ros1": ".bag", "mcap": ".mcap", "sqlite3": ".db3"}

@@ -13,14 +13,6 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from gtsam_ip.errors import ConfigError, FormatError, InputError, OutputError
-from gtsam_ip.io.frame import (
-    FETCH_HEAD_CAMERA,
-    FrameGroundTruth,
-    Intrinsics,
-    ObjectInfo,
-    RGBDFrame,
-    SequenceGroundTruth,
-)
 from gtsam_ip.io.registry import detect_format, open_sequence, write_sequence
 from gtsam_ip.io.source import ReadOptions, WriteOptions
 from gtsam_ip.io.tum import TumSource, TumWriter
@@ -33,6 +25,14 @@ from gtsam_ip.io.tum_trajectory import (
     read_tum_trajectory_ns,
     write_tum_trajectory,
     write_tum_trajectory_ns,
+)
+from gtsam_ip.types import (
+    FETCH_HEAD_CAMERA,
+    FrameGroundTruth,
+    Intrinsics,
+    ObjectInfo,
+    RGBDFrame,
+    SequenceGroundTruth,
 )
 
 SMALL = Intrinsics(fx=60.0, fy=61.5, cx=31.5, cy=23.25, width=64, height=48)

@@ -8,9 +8,9 @@ from gtsam.symbol_shorthand import X
 from scipy.spatial.transform import Rotation
 
 from gtsam_ip.geometry import make_T
-from gtsam_ip.io.frame import FETCH_HEAD_CAMERA
 from gtsam_ip.mapping.config import MapConfig
 from gtsam_ip.mapping.keyframe import Keyframe, KeyframePolicy
+from gtsam_ip.types import FETCH_HEAD_CAMERA
 
 RNG = np.random.default_rng(3)
 BASE = make_T(Rotation.from_rotvec([0.3, -0.2, 0.5]).as_matrix(), [0.4, -0.1, 1.2])

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 
 from gtsam_ip.geometry import inv_T, make_T, transform_points
-from gtsam_ip.io.frame import RGBDFrame
 from gtsam_ip.mapping.config import MapConfig
 from gtsam_ip.mapping.model import voxel_downsample
 from gtsam_ip.mapping.object_map import ObjectMap
+from gtsam_ip.types import RGBDFrame
 
 try:  # tests/mapping as a package, or rootdir-relative imports
     from .test_object_map import K, SyntheticScene, rot

@@ -8,9 +8,9 @@ import pytest
 from gtsam.symbol_shorthand import L, X
 
 from gtsam_ip.errors import ConfigError
-from gtsam_ip.io.frame import FETCH_HEAD_CAMERA
 from gtsam_ip.mapping import noise_models as nm
 from gtsam_ip.mapping.config import MapConfig
+from gtsam_ip.types import FETCH_HEAD_CAMERA
 
 K = FETCH_HEAD_CAMERA
 

@@ -20,11 +20,11 @@ from gtsam_ip.frontend.measurements import (
     Segment,
 )
 from gtsam_ip.geometry import inv_T, make_T, pose_delta, transform_points
-from gtsam_ip.io.frame import FETCH_HEAD_CAMERA, RGBDFrame
 from gtsam_ip.mapping.config import MapConfig
 from gtsam_ip.mapping.noise_models import depth_sigma_m
 from gtsam_ip.mapping.object_map import ObjectMap
 from gtsam_ip.registration.types import RegistrationResult
+from gtsam_ip.types import FETCH_HEAD_CAMERA, RGBDFrame
 
 K = FETCH_HEAD_CAMERA
 CLUSTER_SEGMENTS = (1, 2)

@@ -113,7 +113,7 @@ def test_isam2_map_continues_after_load(tmp_path):
 
 
 def test_keyframe_images_round_trip(tmp_path):
-    from gtsam_ip.io.frame import RGBDFrame
+    from gtsam_ip.types import RGBDFrame
 
     m, scene, _, _ = build_map(MapConfig(keep_keyframe_images=True), frames=1, num_points=50)
     assert m.keyframes[0].rgb is None  # build_map's frames carry no image

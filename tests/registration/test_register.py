@@ -17,12 +17,12 @@ from gtsam_ip.frontend.measurements import (
     Segment,
 )
 from gtsam_ip.geometry import inv_T, make_T, pose_delta, transform_points
-from gtsam_ip.io.frame import Intrinsics
 from gtsam_ip.registration.config import RegistrationConfig
 from gtsam_ip.registration.matching import PointMatches
 from gtsam_ip.registration.register import match_frame, register_frame, register_segment
 from gtsam_ip.registration.solvers import transform_planes
 from gtsam_ip.registration.types import LandmarkView
+from gtsam_ip.types import Intrinsics
 
 INTRINSICS = Intrinsics(554.257, 554.257, 320.5, 240.5, 640, 480)
 PLANES_CAM = np.array(

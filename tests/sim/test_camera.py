@@ -15,8 +15,8 @@ from scipy.spatial.transform import Rotation
 
 from gtsam_ip.errors import ConfigError
 from gtsam_ip.geometry import R_to_quat_xyzw, inv_T, make_T, quat_xyzw_to_R, transform_points
-from gtsam_ip.io.frame import FETCH_HEAD_CAMERA
 from gtsam_ip.sim import camera
+from gtsam_ip.types import FETCH_HEAD_CAMERA
 
 NEAR, FAR = 0.05, 10.0
 

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from gtsam_ip.errors import ConfigError
-from gtsam_ip.io.frame import FETCH_HEAD_CAMERA
 from gtsam_ip.sim.noise import NoiseConfig, SensorNoise
+from gtsam_ip.types import FETCH_HEAD_CAMERA
 
 F = FETCH_HEAD_CAMERA.fx
 

@@ -10,12 +10,12 @@ import pytest
 
 from gtsam_ip.errors import ConfigError
 from gtsam_ip.geometry import pose_delta
-from gtsam_ip.io.frame import FETCH_HEAD_CAMERA
 from gtsam_ip.paths import SCENES_DIR
 from gtsam_ip.sim.noise import NoiseConfig
 from gtsam_ip.sim.recorder import Recorder, ping_pong, trajectory_poses
 from gtsam_ip.sim.scene import Scene, load_scene
 from gtsam_ip.sim.world import World, WorldConfig, push_render_steps
+from gtsam_ip.types import FETCH_HEAD_CAMERA
 
 
 def small_trajectory_scene(**trajectory) -> Scene:

@@ -12,12 +12,12 @@ import pytest
 
 from gtsam_ip.errors import ConfigError, SceneError
 from gtsam_ip.geometry import inv_T, rotation_angle, transform_points
-from gtsam_ip.io.frame import ObjectInfo, RGBDFrame
 from gtsam_ip.paths import SCENES_DIR
 from gtsam_ip.sim import meshes
 from gtsam_ip.sim.noise import NoiseConfig, SensorNoise
 from gtsam_ip.sim.scene import PushSpec, Scene, load_scene
 from gtsam_ip.sim.world import World
+from gtsam_ip.types import ObjectInfo, RGBDFrame
 
 
 def one_box_scene() -> dict:

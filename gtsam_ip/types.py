@@ -1,4 +1,4 @@
-"""The data model shared by every sequence format: RGB-D frames and their ground truth.
+"""The data model shared by every stage: RGB-D frames, intrinsics and ground truth.
 
 Conventions
 -----------
