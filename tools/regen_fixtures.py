@@ -24,6 +24,7 @@ FIXTURES = {
 
 
 def main() -> int:
+    from gtsam_ip.errors import InputError
     from gtsam_ip.fixtures import compare_fixture, run_fixture, write_fixture
     from gtsam_ip.paths import REPO_ROOT
     from gtsam_ip.pipeline import PipelineConfig
@@ -40,7 +41,10 @@ def main() -> int:
         manifest = dict(FIXTURES[name], config=PipelineConfig().to_dict())
         maps = run_fixture(manifest)
         if (folder / "manifest.json").exists():
-            diffs = compare_fixture(folder, maps)
+            try:
+                diffs = compare_fixture(folder, maps)
+            except InputError as exc:  # e.g. saved in an older map format
+                diffs = [f"the saved fixture cannot be read: {exc}"]
             print(f"{name}: " + ("unchanged" if not diffs else f"{len(diffs)} differences"))
             for d in diffs:
                 print(f"  {d}")

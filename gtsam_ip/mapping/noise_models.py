@@ -63,14 +63,12 @@ def stereo_covariance(z: float, fx: float, config: MapConfig) -> np.ndarray:
     return np.array([[s2, s2, 0.0], [s2, s2 + disparity_sigma**2, 0.0], [0.0, 0.0, s2]])
 
 
-def point_noise(z: float, fx: float, config: MapConfig) -> gtsam.noiseModel.Base:
-    """The noise model of one point observation at depth ``z``: exact Gaussian, Huber-wrapped."""
-    base = gtsam.noiseModel.Gaussian.Covariance(stereo_covariance(z, fx, config))
-    if config.huber_k <= 0.0:
+def robust_gaussian(covariance: np.ndarray, huber_k: float) -> gtsam.noiseModel.Base:
+    """A full Gaussian noise model, Huber-wrapped when ``huber_k > 0`` (point observations)."""
+    base = gtsam.noiseModel.Gaussian.Covariance(np.asarray(covariance, dtype=float))
+    if huber_k <= 0.0:
         return base
-    return gtsam.noiseModel.Robust.Create(
-        gtsam.noiseModel.mEstimator.Huber.Create(config.huber_k), base
-    )
+    return gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Huber.Create(huber_k), base)
 
 
 def point_covariance_cam(
@@ -100,16 +98,7 @@ def plane_sigmas(config: MapConfig) -> np.ndarray:
     )
 
 
-def plane_noise(sigmas: np.ndarray) -> gtsam.noiseModel.Diagonal:
-    """Diagonal plane noise (GTSAM accepts no robust kernel on plane factors: gate instead)."""
+def diagonal_noise(sigmas: np.ndarray) -> gtsam.noiseModel.Diagonal:
+    """Diagonal noise: plane observations (GTSAM takes no robust kernel on them: gate
+    instead) and pose priors (rad x3, then m x3)."""
     return gtsam.noiseModel.Diagonal.Sigmas(np.asarray(sigmas, dtype=float))
-
-
-def first_pose_prior_noise(config: MapConfig) -> gtsam.noiseModel.Isotropic:
-    """The tight prior that fixes the gauge: the map frame is the first keyframe's camera."""
-    return gtsam.noiseModel.Isotropic.Sigma(6, config.first_pose_prior_sigma)
-
-
-def weak_pose_prior_noise(config: MapConfig) -> gtsam.noiseModel.Isotropic:
-    """The fallback prior of a keyframe with too few re-observations (acts where undetermined)."""
-    return gtsam.noiseModel.Isotropic.Sigma(6, config.weak_pose_prior_sigma)

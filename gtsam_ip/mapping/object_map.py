@@ -46,30 +46,13 @@ from gtsam_ip.geometry import inv_T, normalize_plane, transform_points
 from gtsam_ip.mapping import model as model_lib
 from gtsam_ip.mapping import noise_models
 from gtsam_ip.mapping.config import MapConfig
+from gtsam_ip.mapping.factors import PLANE, POINT, POSE_PRIOR, FactorRecord, pose3
+from gtsam_ip.mapping.ids import LandmarkIds
 from gtsam_ip.mapping.keyframe import Keyframe, KeyframePolicy
 from gtsam_ip.registration.types import LandmarkView, RegistrationResult
 from gtsam_ip.types import Intrinsics
 
 log = logging.getLogger(__name__)
-
-
-@dataclass
-class PlaneFactorRecord:
-    """The project's own record of one OrientedPlane3Factor (GTSAM cannot serialise it)."""
-
-    graph_index: int  # position of the factor in the map's graph
-    keyframe: int  # k of X(k)
-    plane_id: int  # j of P(j)
-    measured: np.ndarray  # (4,) plane in the keyframe's camera frame, |n| = 1, d >= 0
-    sigmas: np.ndarray  # (3,) normal, normal (rad), offset (m)
-
-    def factor(self) -> gtsam.OrientedPlane3Factor:
-        return gtsam.OrientedPlane3Factor(
-            np.asarray(self.measured, dtype=float),
-            noise_models.plane_noise(self.sigmas),
-            X(self.keyframe),
-            P(self.plane_id),
-        )
 
 
 @dataclass
@@ -86,16 +69,18 @@ class TrajectoryRecord:
 class MapState:
     """Everything a map holds; persistence writes it and a splitter may build one.
 
-    ``graph`` and ``values`` are complete (plane factors and plane values included);
-    ``descriptors`` maps point landmark id to its ``(n, 128)`` float32 descriptors, oldest
-    first; ``plane_points`` maps plane landmark id to ``(keyframe, (M, 3) points_cam)``.
+    ``factors`` are the map's factor records, in graph order (the GTSAM graph is built from
+    them); ``values`` is complete (plane values included); ``descriptors`` maps point landmark
+    id to its ``(n, 128)`` float32 descriptors, oldest first; ``plane_points`` maps plane
+    landmark id to ``(keyframe, (M, 3) points_cam)``. ``next_point_id`` / ``next_plane_id``
+    are the landmark id allocator's counters when the state was taken.
     """
 
     map_id: str
     parent: str | None
     static: bool
     config: MapConfig
-    graph: gtsam.NonlinearFactorGraph
+    factors: list[FactorRecord]
     values: gtsam.Values
     keyframes: list[Keyframe]
     descriptors: dict[int, np.ndarray]
@@ -103,7 +88,6 @@ class MapState:
     point_num_observations: dict[int, int]
     plane_ids: list[int]
     plane_points: dict[int, list[tuple[int, np.ndarray]]]
-    plane_factors: list[PlaneFactorRecord]
     trajectory: list[TrajectoryRecord]
     next_point_id: int
     next_plane_id: int
@@ -124,18 +108,6 @@ def stack_descriptors(
     return np.vstack(descs).astype(np.float32), owner
 
 
-def pose3(T: np.ndarray) -> gtsam.Pose3:  # noqa: N803
-    """A Pose3 from a 4x4 transform, re-orthonormalising its rotation (SVD)."""
-    T = np.asarray(T, dtype=float)  # noqa: N806
-    if T.shape != (4, 4) or not np.isfinite(T).all():
-        raise ValueError(f"expected a finite 4x4 transform, got shape {T.shape}")
-    U, _, Vt = np.linalg.svd(T[:3, :3])  # noqa: N806
-    R = U @ Vt  # noqa: N806
-    if np.linalg.det(R) < 0:
-        raise ValueError("the transform's rotation is a reflection")
-    return gtsam.Pose3(gtsam.Rot3(R), T[:3, 3].copy())
-
-
 def plane_angle_and_offset(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
     """Angle (rad) between the oriented normals of two normalised planes and |d_a - d_b|."""
     cos = float(np.clip(np.dot(a[:3], b[:3]), -1.0, 1.0))
@@ -151,6 +123,7 @@ class ObjectMap:
         config: MapConfig = MapConfig(),  # noqa: B008 - frozen, immutable default
         parent: str | None = None,
         static: bool = False,
+        ids: LandmarkIds | None = None,
     ):
         self.id = map_id
         self.parent = parent
@@ -158,17 +131,17 @@ class ObjectMap:
         self.config = config
         self.keyframes: list[Keyframe] = []
         self._policy = KeyframePolicy(config.keyframe_translation_m, config.keyframe_rotation_rad)
-        self._graph = gtsam.NonlinearFactorGraph()
+        #: Landmark id allocator; the maps of one run share one, so ids are unique across maps.
+        self.ids = ids if ids is not None else LandmarkIds()
+        self._factors: list[FactorRecord] = []
+        self._graph = gtsam.NonlinearFactorGraph()  # built from _factors, in the same order
         self._values = gtsam.Values()
         self._descriptors: dict[int, np.ndarray] = {}
         self._point_colors: dict[int, np.ndarray] = {}
         self._point_num_obs: dict[int, int] = {}
         self._plane_ids: list[int] = []
         self._plane_points: dict[int, list[tuple[int, np.ndarray]]] = {}
-        self._plane_factors: list[PlaneFactorRecord] = []
         self._trajectory: dict[int, TrajectoryRecord] = {}
-        self._next_point_id = 0
-        self._next_plane_id = 0
         self._next_keyframe = 0
         self._stats: Counter[str] = Counter()
         self._view: LandmarkView | None = None
@@ -179,19 +152,25 @@ class ObjectMap:
         self._pending_values = gtsam.Values()
 
     # ------------------------------------------------------------------ building
-    def initialize(self, meas: FrameMeasurements, segment_ids: Iterable[int] | None = None) -> None:
-        """Make ``meas`` the first keyframe: X(0) = identity (prior), all its landmarks new."""
+    def initialize(
+        self,
+        meas: FrameMeasurements,
+        segment_ids: Iterable[int] | None = None,
+        exclude_points: Iterable[int] | None = None,
+    ) -> None:
+        """Make ``meas`` the first keyframe: X(0) = identity (prior), all its landmarks new.
+
+        Only the measurements of ``segment_ids`` are used (None: every non-ignored segment),
+        minus the point measurements listed in ``exclude_points`` (indices into
+        ``meas.points``, e.g. points of a segment that belong to another map).
+        """
         if self.keyframes:
             raise RuntimeError(f"map {self.id}: already initialised")
         allowed = self._allowed_segments(meas, segment_ids)
         planes = self._plane_measurements(meas, allowed)
         k = self._new_keyframe_variable(np.eye(4))
-        self._add_factor(
-            gtsam.PriorFactorPose3(
-                X(k), gtsam.Pose3(), noise_models.first_pose_prior_noise(self.config)
-            )
-        )
-        self._add_measurements(meas, k, np.eye(4), allowed, planes, {}, {})
+        self._add_pose_prior(k, np.eye(4), self.config.first_pose_prior_sigma, "gauge")
+        self._add_measurements(meas, k, np.eye(4), allowed, planes, {}, {}, _as_set(exclude_points))
         log.debug("map %s: initialised from frame %d", self.id, meas.frame_index)
 
     def is_new_keyframe(self, T_map_cam: np.ndarray) -> bool:  # noqa: N803
@@ -203,11 +182,14 @@ class ObjectMap:
         meas: FrameMeasurements,
         registration: RegistrationResult,
         segment_ids: Iterable[int] | None = None,
+        exclude_points: Iterable[int] | None = None,
     ) -> int:
         """Add ``meas`` as a keyframe posed at ``registration.T_map_cam``; returns its number.
 
-        Inliers (of ``segment_ids``) observe their landmarks, the other measurements of
-        those segments become new landmarks; plane inliers pass the plane gate first.
+        Inliers (of ``segment_ids``, minus the point measurements in ``exclude_points``)
+        observe their landmarks, the other measurements of those segments become new
+        landmarks; plane inliers pass the plane gate first. Inliers naming landmarks this
+        map does not hold are an error.
         """
         if not self.keyframes:
             raise RuntimeError(f"map {self.id}: add_keyframe before initialize")
@@ -230,15 +212,18 @@ class ObjectMap:
         planes = self._plane_measurements(meas, allowed)
         k = self._new_keyframe_variable(T_map_cam)
         reobserved = self._add_measurements(
-            meas, k, T_map_cam, allowed, planes, point_inliers, plane_inliers
+            meas,
+            k,
+            T_map_cam,
+            allowed,
+            planes,
+            point_inliers,
+            plane_inliers,
+            _as_set(exclude_points),
         )
         if reobserved < self.config.min_reobservations:
             # Too few links to the map: keep the pose and its new landmarks determined.
-            self._add_factor(
-                gtsam.PriorFactorPose3(
-                    X(k), pose3(T_map_cam), noise_models.weak_pose_prior_noise(self.config)
-                )
-            )
+            self._add_pose_prior(k, T_map_cam, self.config.weak_pose_prior_sigma, "weak")
             self._stats["weak_pose_priors"] += 1
             log.warning(
                 "map %s: keyframe %d re-observes only %d primitives; weak prior added",
@@ -365,8 +350,15 @@ class ObjectMap:
 
     @property
     def graph(self) -> gtsam.NonlinearFactorGraph:
-        """The full factor graph (plane factors included); treat as read-only."""
+        """The full factor graph (plane factors included), built from :attr:`factors` in the
+        same order; treat as read-only."""
         return self._graph
+
+    @property
+    def factors(self) -> list[FactorRecord]:
+        """The map's factor records in graph order (factor i of :attr:`graph` is built from
+        record i); treat as read-only."""
+        return self._factors
 
     @property
     def values(self) -> gtsam.Values:
@@ -382,12 +374,81 @@ class ObjectMap:
 
     def factor_counts(self) -> dict[str, int]:
         """Number of factors per GTSAM type name, e.g. ``{"GenericStereoFactor3D": 812}``."""
-        counts: Counter[str] = Counter()
-        for i in range(self._graph.size()):
-            f = self._graph.at(i)
-            if f is not None:
-                counts[type(f).__name__] += 1
-        return dict(counts)
+        return dict(Counter(_GTSAM_NAME[r.kind] for r in self._factors))
+
+    def problems(self) -> list[str]:
+        """Violated invariants of the map, in words (empty when it is consistent).
+
+        Every factor's keys have values; the graph holds exactly the records' factors; every
+        keyframe has a pose and at least one observation; every landmark has a value, an
+        observation and (points) descriptors; every value belongs to a keyframe or a
+        landmark; every trajectory record hangs on an existing keyframe.
+        """
+        out = []
+        if int(self._graph.size()) != len(self._factors):
+            out.append(f"graph has {self._graph.size()} factors for {len(self._factors)} records")
+        kf_numbers = {kf.number for kf in self.keyframes}
+        if len(kf_numbers) != len(self.keyframes):
+            out.append("duplicate keyframe numbers")
+        observed_kf: set[int] = set()
+        observed_points: set[int] = set()
+        observed_planes: set[int] = set()
+        missing_keys: set[int] = set()
+        for r in self._factors:
+            for key in r.keys():
+                if not self._values.exists(key):
+                    missing_keys.add(key)
+            if r.keyframe not in kf_numbers:
+                out.append(f"a {r.kind} factor names keyframe {r.keyframe}, which the map lacks")
+            if r.kind == POINT:
+                observed_kf.add(r.keyframe)
+                observed_points.add(r.landmark)
+            elif r.kind == PLANE:
+                observed_kf.add(r.keyframe)
+                observed_planes.add(r.landmark)
+        if missing_keys:
+            names = sorted(gtsam.Symbol(k).string() for k in missing_keys)
+            out.append(f"factor keys without values: {names[:8]}")
+        unobserved_kf = sorted(kf_numbers - observed_kf)
+        if unobserved_kf:
+            out.append(f"keyframes without observations: {unobserved_kf[:8]}")
+        points = set(self._descriptors)
+        planes = set(self._plane_ids)
+        for what, ids in (
+            ("point landmarks without observations", points - observed_points),
+            ("observed points without descriptors", observed_points - points),
+            ("plane landmarks without observations", planes - observed_planes),
+            ("observed planes not in the map", observed_planes - planes),
+        ):
+            if ids:
+                out.append(f"{what}: {sorted(ids)[:8]}")
+        expected = {X(k) for k in kf_numbers} | {L(j) for j in points} | {P(j) for j in planes}
+        have = set(self._values.keys())
+        if have - expected:
+            names = sorted(gtsam.Symbol(k).string() for k in have - expected)
+            out.append(f"values of no keyframe or landmark: {names[:8]}")
+        if expected - have:
+            names = sorted(gtsam.Symbol(k).string() for k in expected - have)
+            out.append(f"keyframes or landmarks without values: {names[:8]}")
+        if set(self._plane_points) != planes:
+            out.append("plane inlier points do not match the plane landmarks")
+        for r in self._trajectory.values():
+            if r.keyframe not in kf_numbers:
+                out.append(f"frame {r.frame_index} hangs on missing keyframe {r.keyframe}")
+                break
+        if self._next_keyframe <= max(kf_numbers, default=-1):
+            out.append("the next keyframe number is already taken")
+        if self.ids.next_point <= max(points, default=-1) or self.ids.next_plane <= max(
+            planes, default=-1
+        ):
+            out.append("the landmark id allocator is behind the map's landmark ids")
+        return out
+
+    def validate(self) -> None:
+        """Raise :class:`MapInvariantError` listing :meth:`problems`, if any."""
+        problems = self.problems()
+        if problems:
+            raise MapInvariantError(f"map {self.id}: " + "; ".join(problems))
 
     def point_landmark_ids(self) -> np.ndarray:
         return np.fromiter(self._descriptors, dtype=np.int64, count=len(self._descriptors))
@@ -434,13 +495,13 @@ class ObjectMap:
     # ------------------------------------------------------------------ state
     def export_state(self) -> MapState:
         """An independent snapshot of the map: editing it (as a splitter does) leaves the map
-        unchanged; the GTSAM graph and values, keyframes and records are copies."""
+        unchanged; the factor records, values, keyframes and other records are copies."""
         return MapState(
             map_id=self.id,
             parent=self.parent,
             static=self.static,
             config=self.config,
-            graph=gtsam.NonlinearFactorGraph(self._graph),
+            factors=[r.copy() for r in self._factors],
             values=gtsam.Values(self._values),
             keyframes=[kf.copy() for kf in self.keyframes],
             descriptors={j: d.copy() for j, d in self._descriptors.items()},
@@ -448,30 +509,37 @@ class ObjectMap:
             point_num_observations=dict(self._point_num_obs),
             plane_ids=list(self._plane_ids),
             plane_points={j: [(k, p.copy()) for k, p in v] for j, v in self._plane_points.items()},
-            plane_factors=[dataclasses.replace(r) for r in self._plane_factors],
             trajectory=[dataclasses.replace(self._trajectory[i]) for i in sorted(self._trajectory)],
-            next_point_id=self._next_point_id,
-            next_plane_id=self._next_plane_id,
+            next_point_id=self.ids.next_point,
+            next_plane_id=self.ids.next_plane,
             next_keyframe=self._next_keyframe,
             stats=dict(self._stats),
         )
 
     @classmethod
-    def from_state(cls, state: MapState) -> ObjectMap:
-        """A map from a :class:`MapState`; an ISAM2 map re-feeds everything on its next update."""
-        m = cls(state.map_id, state.config, state.parent, state.static)
-        m._graph = gtsam.NonlinearFactorGraph(state.graph)
-        m._values = gtsam.Values(state.values)
+    def from_state(cls, state: MapState, ids: LandmarkIds | None = None) -> ObjectMap:
+        """A map from a :class:`MapState`, its graph built from the state's factor records.
+
+        ``ids`` is the landmark id allocator to share (None: a new one at the state's
+        counters); it is moved past the state's counters. An ISAM2 map re-feeds everything
+        on its next update.
+        """
+        if ids is None:
+            ids = LandmarkIds()
+        ids.reserve(state.next_point_id, state.next_plane_id)
+        m = cls(state.map_id, state.config, state.parent, state.static, ids=ids)
         m.keyframes = list(state.keyframes)
+        m._values = gtsam.Values(state.values)
+        m._factors = list(state.factors)
+        m._graph = gtsam.NonlinearFactorGraph()
+        for r in m._factors:
+            m._graph.add(m._build_factor(r))
         m._descriptors = {int(j): np.asarray(d, np.float32) for j, d in state.descriptors.items()}
         m._point_colors = {int(j): np.asarray(c, np.uint8) for j, c in state.point_colors.items()}
         m._point_num_obs = {int(j): int(n) for j, n in state.point_num_observations.items()}
         m._plane_ids = [int(j) for j in state.plane_ids]
         m._plane_points = {int(j): list(v) for j, v in state.plane_points.items()}
-        m._plane_factors = list(state.plane_factors)
         m._trajectory = {r.frame_index: r for r in state.trajectory}
-        m._next_point_id = int(state.next_point_id)
-        m._next_plane_id = int(state.next_plane_id)
         m._next_keyframe = int(state.next_keyframe)
         m._stats = Counter(state.stats)
         if m.config.optimizer == "isam2":
@@ -486,12 +554,38 @@ class ObjectMap:
     def _invalidate(self) -> None:
         self._view = None
 
-    def _add_factor(self, factor: gtsam.NonlinearFactor) -> int:
-        index = int(self._graph.size())
+    def _build_factor(self, record: FactorRecord) -> gtsam.NonlinearFactor:
+        cal = None
+        if record.kind == POINT:
+            kf = self._keyframe_by_number(record.keyframe)
+            cal = self._calibration(kf.intrinsics)
+        return record.factor(cal)
+
+    def _keyframe_by_number(self, k: int) -> Keyframe:
+        for kf in reversed(self.keyframes):
+            if kf.number == k:
+                return kf
+        raise KeyError(f"map {self.id}: no keyframe {k}")
+
+    def _add_record(
+        self, record: FactorRecord, calibration: gtsam.Cal3_S2Stereo | None = None
+    ) -> int:
+        """Append a factor record and its GTSAM factor; returns the graph index."""
+        factor = (
+            record.factor(calibration) if calibration is not None else self._build_factor(record)
+        )
+        index = len(self._factors)
+        self._factors.append(record)
         self._graph.add(factor)
         if self.config.optimizer == "isam2":
             self._pending_graph.add(factor)
         return index
+
+    def _add_pose_prior(self, k: int, T_map_cam: np.ndarray, sigma: float, role: str) -> None:  # noqa: N803
+        T = pose3(T_map_cam).matrix()  # noqa: N806
+        self._add_record(
+            FactorRecord(POSE_PRIOR, k, measured=T, noise=np.full(6, sigma), role=role)
+        )
 
     def _insert_value(self, key: int, value) -> None:
         self._values.insert(key, value)
@@ -558,6 +652,7 @@ class ObjectMap:
         planes: dict[int, np.ndarray],
         point_inliers: dict[int, int],
         plane_inliers: dict[int, int],
+        exclude_points: set[int],
     ) -> int:
         """Add keyframe k's factors and new landmarks; returns the landmarks re-observed."""
         cfg = self.config
@@ -569,6 +664,8 @@ class ObjectMap:
         pts = meas.points
         segment = np.asarray(pts.segment).reshape(-1)
         use = np.flatnonzero(np.isin(segment, list(allowed))) if len(pts) else np.zeros(0, int)
+        if exclude_points:
+            use = use[~np.isin(use, list(exclude_points))]
         z = pts.p_cam[use, 2] if len(use) else np.zeros(0)
         in_range = (z >= cfg.min_point_depth_m) & (z <= cfg.max_point_depth_m)
         self._stats["skipped_depth_points"] += int((~in_range).sum())
@@ -586,8 +683,7 @@ class ObjectMap:
                     self._stats["duplicate_inliers"] += 1
                     continue
                 if j is None:
-                    j = self._next_point_id
-                    self._next_point_id += 1
+                    j = self.ids.point()
                     self._insert_value(L(j), p_map[row])
                     self._descriptors[j] = np.asarray(pts.descriptors[i], np.float32)[None].copy()
                     color = pts.colors[i] if pts.colors is not None else np.zeros(3)
@@ -598,16 +694,18 @@ class ObjectMap:
                     self._append_descriptor(j, pts.descriptors[i])
                     self._point_num_obs[j] += 1
                 seen.add(j)
-                uL, uR, v = stereo[row]  # noqa: N806
-                self._add_factor(
-                    gtsam.GenericStereoFactor3D(
-                        gtsam.StereoPoint2(uL, uR, v),
-                        noise_models.point_noise(float(pts.p_cam[i, 2]), meas.intrinsics.fx, cfg),
-                        X(k),
-                        L(j),
-                        cal,
-                    )
+                record = FactorRecord(
+                    POINT,
+                    k,
+                    j,
+                    measured=stereo[row],
+                    noise=noise_models.stereo_covariance(
+                        float(pts.p_cam[i, 2]), meas.intrinsics.fx, cfg
+                    ),
+                    huber_k=max(cfg.huber_k, 0.0),
+                    segment=int(segment[i]),
                 )
+                self._add_record(record, cal)
                 seg_points[int(segment[i])].append(j)
 
         # Planes: gated observations of their landmarks, or new landmarks in the map frame.
@@ -637,16 +735,15 @@ class ObjectMap:
                     continue
                 reobserved += 1
             else:
-                j = self._next_plane_id
-                self._next_plane_id += 1
+                j = self.ids.plane()
                 plane_map = gtsam.OrientedPlane3(z4).transform(T.inverse())
                 self._insert_value(P(j), plane_map)
                 self._plane_ids.append(j)
                 self._plane_points[j] = []
             seen_planes.add(j)
-            record = PlaneFactorRecord(self._graph.size(), k, j, z4, sigmas.copy())
-            self._add_factor(record.factor())
-            self._plane_factors.append(record)
+            self._add_record(
+                FactorRecord(PLANE, k, j, measured=z4, noise=sigmas.copy(), segment=int(pm.segment))
+            )
             self._plane_points[j].append((k, self._subsample_plane_points(pm.points_cam)))
             seg_planes[int(pm.segment)].append(j)
 
@@ -723,3 +820,19 @@ class ObjectMap:
             plane_ids=plane_ids,
             planes_map=planes,
         )
+
+
+class MapInvariantError(RuntimeError):
+    """A map violates an invariant (:meth:`ObjectMap.problems`): a bug, not bad input."""
+
+
+#: GTSAM class name of each factor kind (for factor_counts).
+_GTSAM_NAME = {
+    POINT: "GenericStereoFactor3D",
+    PLANE: "OrientedPlane3Factor",
+    POSE_PRIOR: "PriorFactorPose3",
+}
+
+
+def _as_set(indices: Iterable[int] | None) -> set[int]:
+    return set() if indices is None else {int(i) for i in indices}

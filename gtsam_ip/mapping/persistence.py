@@ -1,12 +1,15 @@
 """Save and load an object map to a folder; write models as PLY.
 
-Folder layout (format version 1), written atomically:
+Folder layout (format version 2), written atomically:
 
-- ``graph.bin``: GTSAM ``serialize()`` text of the non-plane factors, in graph order.
+- ``factors.npz``: every factor of the map as the project's record (kind, keyframe,
+  landmark, segment, measurement, noise, Huber threshold, prior role; see
+  :mod:`gtsam_ip.mapping.factors`), in graph order. The graph is rebuilt from them on load.
+- ``graph.bin``: GTSAM ``serialize()`` text of the non-plane factors, in graph order: an
+  export for GTSAM-only readers (GTSAM cannot serialise plane factors, api_notes).
 - ``values.bin``: GTSAM ``serialize()`` text of the non-plane values (poses, points).
-- ``planes.json``: plane landmarks as 4-vectors ``[n, d]`` (map frame) and every plane
-  factor as a record (graph index, keyframe, plane id, measurement, sigmas): GTSAM cannot
-  serialise OrientedPlane3 values or factors (api_notes), so they are rebuilt on load.
+- ``planes.json``: plane landmarks as 4-vectors ``[n, d]`` (map frame): GTSAM cannot
+  serialise OrientedPlane3 values, so they are rebuilt on load.
 - ``landmarks.npz``: point landmark ids, descriptors and their owners, colours, counts.
 - ``keyframes.npz``: per keyframe the segment clouds, plane inlier points and (when kept)
   the RGB and masked depth images, all in the keyframe's camera frame.
@@ -29,19 +32,26 @@ import numpy as np
 from gtsam_ip.errors import ConfigError, InputError
 from gtsam_ip.io.atomic import atomic_output
 from gtsam_ip.mapping.config import MapConfig
+from gtsam_ip.mapping.factors import PLANE, records_from_arrays, records_to_arrays
+from gtsam_ip.mapping.ids import LandmarkIds
 from gtsam_ip.mapping.keyframe import Keyframe
 from gtsam_ip.mapping.object_map import (
     MapState,
     ObjectMap,
-    PlaneFactorRecord,
     TrajectoryRecord,
     stack_descriptors,
 )
 from gtsam_ip.types import Intrinsics
 
-FORMAT_VERSION = 1
-_PLANE_CHR = ord("p")
-_FILES = ("graph.bin", "values.bin", "planes.json", "landmarks.npz", "keyframes.npz")
+FORMAT_VERSION = 2
+_FILES = (
+    "factors.npz",
+    "graph.bin",
+    "values.bin",
+    "planes.json",
+    "landmarks.npz",
+    "keyframes.npz",
+)
 _PARSE_ERRORS = (
     ValueError,
     KeyError,
@@ -59,15 +69,10 @@ def save_map(m: ObjectMap, folder: str | Path, overwrite: bool = False) -> Path:
     """Write map ``m`` to ``folder`` atomically; returns the folder path."""
     folder = Path(folder)
     state = m.export_state()
-    plane_indices = {r.graph_index for r in state.plane_factors}
     graph = gtsam.NonlinearFactorGraph()
-    for i in range(state.graph.size()):
-        f = state.graph.at(i)
-        if i in plane_indices:
-            if not isinstance(f, gtsam.OrientedPlane3Factor):
-                raise RuntimeError(f"map {m.id}: plane record {i} points at a {type(f).__name__}")
-        elif f is not None:
-            graph.add(f)
+    for record, i in zip(state.factors, range(m.graph.size()), strict=True):
+        if record.kind != PLANE:
+            graph.add(m.graph.at(i))
     values = gtsam.Values(state.values)
     planes = []
     for j in state.plane_ids:
@@ -78,9 +83,10 @@ def save_map(m: ObjectMap, folder: str | Path, overwrite: bool = False) -> Path:
 
     with atomic_output(folder, overwrite=overwrite) as tmp:
         tmp.mkdir()
+        np.savez_compressed(tmp / "factors.npz", **records_to_arrays(state.factors))
         (tmp / "graph.bin").write_text(graph.serialize())
         (tmp / "values.bin").write_text(values.serialize())
-        (tmp / "planes.json").write_text(json.dumps(_planes_doc(planes, state.plane_factors)))
+        (tmp / "planes.json").write_text(json.dumps(_planes_doc(planes)))
         _save_landmarks(tmp / "landmarks.npz", state)
         _save_keyframes(tmp / "keyframes.npz", state.keyframes, state.plane_points)
         doc = _map_doc(state)
@@ -93,21 +99,8 @@ def _p(j: int) -> int:
     return gtsam.symbol("p", int(j))
 
 
-def _planes_doc(planes: list[dict], records: list[PlaneFactorRecord]) -> dict:
-    return {
-        "format_version": FORMAT_VERSION,
-        "landmarks": planes,
-        "factors": [
-            {
-                "graph_index": r.graph_index,
-                "keyframe": r.keyframe,
-                "plane_id": r.plane_id,
-                "measured": np.asarray(r.measured, float).tolist(),
-                "sigmas": np.asarray(r.sigmas, float).tolist(),
-            }
-            for r in records
-        ],
-    }
+def _planes_doc(planes: list[dict]) -> dict:
+    return {"format_version": FORMAT_VERSION, "landmarks": planes}
 
 
 def _save_landmarks(path: Path, state: MapState) -> None:
@@ -205,8 +198,11 @@ def _sha256(path: Path) -> str:
 
 
 # ---------------------------------------------------------------------- load
-def load_map(folder: str | Path) -> ObjectMap:
-    """Read a map written by :func:`save_map`; bad or missing files raise InputError."""
+def load_map(folder: str | Path, ids: LandmarkIds | None = None) -> ObjectMap:
+    """Read a map written by :func:`save_map`; bad or missing files raise InputError.
+
+    ``ids``: the landmark id allocator the map shares with others (None: its own).
+    """
     folder = Path(folder)
     if not folder.is_dir():
         raise InputError(folder, "no such map folder")
@@ -223,7 +219,11 @@ def load_map(folder: str | Path) -> ObjectMap:
             raise InputError(path, "missing")
         if checksums.get(name) != _sha256(path):
             raise InputError(path, "corrupt (SHA-256 differs from map.json)")
-    return _parse(doc_path, lambda _: _build(folder, doc))
+    m = _parse(doc_path, lambda _: _build(folder, doc, ids))
+    problems = m.problems()
+    if problems:
+        raise InputError(folder, "inconsistent map: " + "; ".join(problems))
+    return m
 
 
 def _parse(path: Path, reader):
@@ -239,16 +239,18 @@ def _parse(path: Path, reader):
         raise InputError(path, f"corrupt ({type(exc).__name__}: {exc})") from None
 
 
-def _build(folder: Path, doc: dict[str, Any]) -> ObjectMap:
-    graph_path, values_path = folder / "graph.bin", folder / "values.bin"
-    non_plane = _parse(graph_path, _deserialize_graph)
+def _build(folder: Path, doc: dict[str, Any], ids: LandmarkIds | None) -> ObjectMap:
+    values_path = folder / "values.bin"
     values = _parse(values_path, _deserialize_values)
     planes = _parse(folder / "planes.json", lambda p: json.loads(p.read_text()))
-    records = _parse(folder / "planes.json", lambda _: _plane_records(planes, values))
-    graph = _parse(graph_path, lambda _: _merge(non_plane, records))
-    missing = [k for k in graph.keyVector() if not values.exists(k)]
+    _parse(folder / "planes.json", lambda _: _insert_planes(planes, values))
+    factors_path = folder / "factors.npz"
+    records = _parse(factors_path, lambda p: records_from_arrays(_load_npz(p)))
+    missing = {k for r in records for k in r.keys() if not values.exists(k)}
     if missing:
-        raise InputError(values_path, f"no value for {len(missing)} graph key(s)")
+        raise InputError(values_path, f"no value for {len(missing)} factor key(s)")
+    graph_path = folder / "graph.bin"
+    _parse(graph_path, lambda p: _check_export(p, records))
     lm = _parse(folder / "landmarks.npz", _load_npz)
     kfz = _parse(folder / "keyframes.npz", _load_npz)
     keyframes = _parse(folder / "map.json", lambda _: _keyframes(doc, kfz))
@@ -260,7 +262,6 @@ def _build(folder: Path, doc: dict[str, Any]) -> ObjectMap:
         parent=None if doc["parent"] is None else str(doc["parent"]),
         static=bool(doc["static"]),
         config=MapConfig.from_dict(doc["config"], "map.json config"),
-        graph=graph,
         values=values,
         keyframes=keyframes,
         descriptors=descriptors,
@@ -270,7 +271,7 @@ def _build(folder: Path, doc: dict[str, Any]) -> ObjectMap:
         plane_points={
             int(p["id"]): plane_points.get(int(p["id"]), []) for p in planes["landmarks"]
         },
-        plane_factors=records,
+        factors=records,
         trajectory=[
             TrajectoryRecord(
                 int(r["frame_index"]),
@@ -285,13 +286,7 @@ def _build(folder: Path, doc: dict[str, Any]) -> ObjectMap:
         next_keyframe=int(counters["next_keyframe"]),
         stats={str(k): int(v) for k, v in doc.get("stats", {}).items()},
     )
-    return ObjectMap.from_state(state)
-
-
-def _deserialize_graph(path: Path) -> gtsam.NonlinearFactorGraph:
-    g = gtsam.NonlinearFactorGraph()
-    g.deserialize(path.read_text())
-    return g
+    return ObjectMap.from_state(state, ids)
 
 
 def _deserialize_values(path: Path) -> gtsam.Values:
@@ -300,37 +295,22 @@ def _deserialize_values(path: Path) -> gtsam.Values:
     return v
 
 
-def _plane_records(doc: dict, values: gtsam.Values) -> list[PlaneFactorRecord]:
+def _check_export(path: Path, records: list) -> None:
+    """graph.bin (an export for GTSAM-only readers) must hold the non-plane records' factors."""
+    g = gtsam.NonlinearFactorGraph()
+    g.deserialize(path.read_text())
+    expected = [r.keys() for r in records if r.kind != PLANE]
+    if int(g.size()) != len(expected):
+        raise ValueError(f"{g.size()} factors where factors.npz has {len(expected)} non-plane")
+    for i, keys in enumerate(expected):
+        if tuple(g.at(i).keys()) != keys:
+            raise ValueError(f"factor {i} joins other keys than factors.npz record {i}")
+
+
+def _insert_planes(doc: dict, values: gtsam.Values) -> None:
     for p in doc["landmarks"]:
         coeffs = np.asarray(p["plane"], dtype=float).reshape(4)
         values.insert(_p(int(p["id"])), gtsam.OrientedPlane3(coeffs))
-    return [
-        PlaneFactorRecord(
-            graph_index=int(r["graph_index"]),
-            keyframe=int(r["keyframe"]),
-            plane_id=int(r["plane_id"]),
-            measured=np.asarray(r["measured"], dtype=float).reshape(4),
-            sigmas=np.asarray(r["sigmas"], dtype=float).reshape(3),
-        )
-        for r in doc["factors"]
-    ]
-
-
-def _merge(non_plane: gtsam.NonlinearFactorGraph, records: list[PlaneFactorRecord]):
-    """Interleave the rebuilt plane factors back at their original graph positions."""
-    by_index = {r.graph_index: r for r in records}
-    total = non_plane.size() + len(records)
-    if len(by_index) != len(records) or any(i < 0 or i >= total for i in by_index):
-        raise ValueError("plane factor graph indices are duplicated or out of range")
-    graph = gtsam.NonlinearFactorGraph()
-    nxt = 0
-    for i in range(total):
-        if i in by_index:
-            graph.add(by_index[i].factor())
-        else:
-            graph.add(non_plane.at(nxt))
-            nxt += 1
-    return graph
 
 
 def _load_npz(path: Path) -> dict[str, np.ndarray]:

@@ -51,7 +51,7 @@ def test_single_observation_gives_the_sensor_covariance(p_cam, baseline):
     graph.add(
         gtsam.GenericStereoFactor3D(
             gtsam.StereoPoint2(uL, uR, v),
-            nm.point_noise(p_cam[2], K.fx, cfg),
+            nm.robust_gaussian(nm.stereo_covariance(p_cam[2], K.fx, cfg), cfg.huber_k),
             X(0),
             L(0),
             nm.stereo_calibration(K, cfg),
@@ -84,20 +84,21 @@ def test_stereo_covariance_is_not_isotropic_and_grows_with_depth():
 
 
 def test_huber_kernel_is_configurable():
-    robust = nm.point_noise(1.0, K.fx, MapConfig(huber_k=2.0))
+    cov = nm.stereo_covariance(1.0, K.fx, MapConfig())
+    robust = nm.robust_gaussian(cov, 2.0)
     assert isinstance(robust, gtsam.noiseModel.Robust)
     assert robust.robust().weight(1.0) == pytest.approx(1.0)
     assert robust.robust().weight(10.0) == pytest.approx(0.2)
-    plain = nm.point_noise(1.0, K.fx, MapConfig(huber_k=0.0))
+    plain = nm.robust_gaussian(cov, 0.0)
     assert isinstance(plain, gtsam.noiseModel.Gaussian)
     assert not isinstance(plain, gtsam.noiseModel.Robust)
 
 
-def test_plane_and_prior_noise():
+def test_plane_noise():
     cfg = MapConfig(plane_sigma_normal_rad=0.02, plane_sigma_distance_m=0.004)
-    np.testing.assert_allclose(nm.plane_noise(nm.plane_sigmas(cfg)).sigmas(), [0.02, 0.02, 0.004])
-    np.testing.assert_allclose(nm.first_pose_prior_noise(cfg).sigmas(), np.full(6, 1e-6))
-    np.testing.assert_allclose(nm.weak_pose_prior_noise(cfg).sigmas(), np.full(6, 0.05))
+    np.testing.assert_allclose(
+        nm.diagonal_noise(nm.plane_sigmas(cfg)).sigmas(), [0.02, 0.02, 0.004]
+    )
 
 
 def test_config_is_validated():

@@ -71,7 +71,15 @@ def test_round_trip(built, tmp_path):
     m, _, _ = built
     folder = save_map(m, tmp_path / "map0")
     assert sorted(p.name for p in folder.iterdir()) == sorted(
-        ["graph.bin", "values.bin", "planes.json", "landmarks.npz", "keyframes.npz", "map.json"]
+        [
+            "factors.npz",
+            "graph.bin",
+            "values.bin",
+            "planes.json",
+            "landmarks.npz",
+            "keyframes.npz",
+            "map.json",
+        ]
     )
     loaded = load_map(folder)
     assert_same_map(m, loaded)
@@ -154,7 +162,8 @@ def rewrite(folder, name, data: bytes, fix_checksum: bool) -> None:
 
 @pytest.mark.parametrize("fix_checksum", [False, True])
 @pytest.mark.parametrize(
-    "name", ["graph.bin", "values.bin", "planes.json", "landmarks.npz", "keyframes.npz"]
+    "name",
+    ["factors.npz", "graph.bin", "values.bin", "planes.json", "landmarks.npz", "keyframes.npz"],
 )
 def test_corrupt_files_are_named(built, tmp_path, name, fix_checksum):
     m, _, _ = built
@@ -166,7 +175,7 @@ def test_corrupt_files_are_named(built, tmp_path, name, fix_checksum):
 
 
 @pytest.mark.parametrize(
-    "name", ["map.json", "graph.bin", "values.bin", "planes.json", "landmarks.npz"]
+    "name", ["map.json", "factors.npz", "graph.bin", "values.bin", "planes.json", "landmarks.npz"]
 )
 def test_missing_files_are_named(built, tmp_path, name):
     m, _, _ = built
