@@ -14,7 +14,8 @@ document (scene, seed, renderer, noise model, objects with their meshes).
 
 SCENE is a scene file (YAML, see docs/scenes.md) or the name of a shipped scene in
 datasets/scenes/ (one_object, two_objects, three_objects, four_objects,
-moving_camera, textureless_box, pybullet_meshes).
+moving_camera, textureless_box, pybullet_meshes, row_of_four, cluster_four,
+cans_and_box, mixed_cluster_three).
 
 A push scene renders the initial frame and one frame when the scene is at rest after
 each push (pusher out of view); --during-pushes adds frames during the pushes. A

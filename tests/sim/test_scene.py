@@ -302,4 +302,8 @@ def test_shipped_scene_set():
         "moving_camera",
         "textureless_box",
         "pybullet_meshes",
+        "row_of_four",
+        "cluster_four",
+        "cans_and_box",
+        "mixed_cluster_three",
     } <= names

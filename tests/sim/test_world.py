@@ -247,6 +247,21 @@ def test_pushes_move_objects_upright_without_tunnelling():
         ("three_objects", [("soup_can", "cereal_box"), ("cereal_box", "sugar_box")]),
         ("four_objects", [("cereal_box", "soup_can"), ("cereal_box", "tea_box")]),
         ("textureless_box", [("plain_box", "cereal_box")]),
+        (
+            "row_of_four",
+            [("soup_can", "snack_box"), ("snack_box", "spice_box"), ("spice_box", "tomato_can")],
+        ),
+        (
+            "cluster_four",
+            [
+                ("biscuit_box", "rice_box"),
+                ("biscuit_box", "coffee_tin"),
+                ("rice_box", "paint_tin"),
+                ("coffee_tin", "paint_tin"),
+            ],
+        ),
+        ("cans_and_box", [("pasta_box", "bean_can"), ("pasta_box", "tuna_can")]),
+        ("mixed_cluster_three", [("cracker_box", "soda_can"), ("cracker_box", "duck")]),
     ],
 )
 def test_shipped_pushes_separate_touching_objects(scene_name, pairs):
@@ -256,6 +271,57 @@ def test_shipped_pushes_separate_touching_objects(scene_name, pairs):
         run_pushes(world)
         for a, b in pairs:
             assert world.object_distance(a, b) > 0.02, (a, b)
+
+
+def multi_object_push_scenes() -> list[str]:
+    """The shipped scenes with more than one object and a push script."""
+    names = []
+    for path in sorted(SCENES_DIR.glob("*.yaml")):
+        scene = load_scene(path)
+        if len(scene.objects) > 1 and scene.pushes:
+            names.append(scene.name)
+    return names
+
+
+# Objects that the scripts of older shipped scenes never push: they stay where they are, so
+# their tracks cannot tell them from the table. Every other object of every multi-object push
+# scene is pushed (the scenes added with row_of_four push all of theirs).
+UNPUSHED = {
+    "three_objects": {"sugar_box"},
+    "four_objects": {"tea_box"},
+    "textureless_box": {"cereal_box"},
+    "pybullet_meshes": {"cracker_box"},
+}
+
+
+@pytest.mark.parametrize("scene_name", multi_object_push_scenes())
+def test_shipped_push_scripts_move_every_object_and_leave_them_apart(scene_name):
+    """What a benchmark needs to discover every object: each one is moved by the script
+    (3 cm or 10 degrees), one at a time, and at the end all are more than 2 cm apart,
+    upright, on the table and in view."""
+    with World(load_scene(SCENES_DIR / f"{scene_name}.yaml"), renderer="tiny") as world:
+        names = world.object_names
+        poses = run_pushes(world)
+        mask = world.render().ground_truth.instance_mask
+        for i, a in enumerate(names):
+            for b in names[i + 1 :]:
+                assert world.object_distance(a, b) > 0.02, (a, b)
+    for before, after in zip(poses[:-1], poses[1:], strict=True):
+        # Each push moves one object; the others stay within 5 mm.
+        shifts = sorted(np.linalg.norm(after[n][:3, 3] - before[n][:3, 3]) for n in names)
+        assert shifts[-2] < 0.005, shifts
+    first, last = poses[0], poses[-1]
+    moved = set()
+    for index, name in enumerate(names):
+        shift = np.linalg.norm(last[name][:2, 3] - first[name][:2, 3])
+        R = last[name][:3, :3] @ first[name][:3, :3].T  # the motion in the world frame
+        if shift >= 0.03 or rotation_angle(R) >= np.radians(10.0):
+            moved.add(name)
+        tilt = np.degrees(np.arccos(np.clip(R[2, 2], -1.0, 1.0)))  # up stays up
+        assert tilt < 5.0, (name, tilt)
+        assert abs(last[name][2, 3] - first[name][2, 3]) < 0.002, name  # on the table
+        assert np.sum(mask == index) >= 1500, name  # in view
+    assert set(names) - moved == UNPUSHED.get(scene_name, set())
 
 
 def test_frames_during_a_push_show_the_finger(four_clean):
