@@ -40,6 +40,14 @@ PAPER_NUMBERS: dict[tuple[str, str], tuple[Any, str]] = {
         0.8,
         "SIFT matched with Lowe's ratio test; 0.8 is the SIFT paper's ratio (Lowe 2004)",
     ),
+    ("ManagementConfig", "registered_ratio"): (
+        0.7,
+        "delta_r = 0.7: a segment is registered when its inlier ratio exceeds it",
+    ),
+    ("ManagementConfig", "matched_threshold"): (
+        10,
+        "alpha_m = 10: a segment is matched when more than 10 of its points matched",
+    ),
 }
 
 _WIDTH = 100

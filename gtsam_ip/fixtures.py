@@ -36,8 +36,7 @@ def run_fixture(manifest: dict[str, Any]) -> list[ObjectMap]:
 
     config = PipelineConfig.from_dict(manifest["config"], where="fixture manifest config")
     with open_sequence(REPO_ROOT / manifest["sequence"]) as seq:
-        n = len(seq) if manifest.get("max_frames") is None else int(manifest["max_frames"])
-        result = run_sequence((seq[i] for i in range(n)), len(seq), config)
+        result = run_sequence(seq, config, max_frames=manifest.get("max_frames"))
     return result.maps
 
 

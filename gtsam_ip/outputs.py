@@ -3,12 +3,18 @@
 Layout of an output folder (docs/outputs.md)::
 
     DIR/config.yaml               the configuration used
-    DIR/summary.json              frames, registration, maps, timing
+    DIR/summary.json              frames, registration, maps and their tree, timing
     DIR/frames.csv                one row per processed frame
+    DIR/events.jsonl              one JSON object a line per event (maps made, keyframes,
+                                  splits, contamination skips, novel segments)
+    DIR/segments.npz              the first and last frames' segments and their maps
+    DIR/pictures/                 split_f<frame>_<map>.png, models_first_view.png,
+                                  map_tree.png
     DIR/maps/<id>/trajectory.tum  T_map_cam of every frame registered to the map
     DIR/maps/<id>/model.ply       coloured point-cloud model in the map frame
     DIR/maps/<id>/model_mesh.ply  TSDF mesh (with mapping.keep_keyframe_images)
     DIR/maps/<id>/map/            the saved map (gtsam_ip.mapping.persistence)
+    DIR/maps/<id>/evaluation.png  the static map's camera path against ground truth
 
 The whole folder is staged beside DIR and renamed into place when complete.
 """
@@ -23,11 +29,12 @@ from typing import Any
 import numpy as np
 import yaml
 
+from gtsam_ip.eval.map_pictures import plot_map_tree, plot_models_first_view, plot_split_frame
 from gtsam_ip.eval.plots import plot_trajectory_evaluation
 from gtsam_ip.io.atomic import atomic_output
 from gtsam_ip.io.tum_trajectory import format_timestamp, write_tum_trajectory_ns
 from gtsam_ip.mapping.persistence import save_map, write_ply
-from gtsam_ip.pipeline import RunResult
+from gtsam_ip.results import RunResult, SegmentSnapshot
 
 
 def config_yaml(result: RunResult) -> str:
@@ -51,6 +58,17 @@ def write_run(
             summary.update(extra)
         (tmp / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
         _write_frames_csv(result, tmp / "frames.csv")
+        with (tmp / "events.jsonl").open("w") as f:
+            for e in result.events:
+                f.write(json.dumps(e, sort_keys=False) + "\n")
+        _write_segments(result, tmp / "segments.npz")
+        pictures = tmp / "pictures"
+        pictures.mkdir()
+        for snap in result.splits:
+            plot_split_frame(snap, pictures / f"split_f{snap.frame_index:05d}_{snap.parent}.png")
+        if result.records:
+            plot_models_first_view(result, pictures / "models_first_view.png")
+            plot_map_tree(result, pictures / "map_tree.png")
         # Always present, so that a run where no map started has the same layout.
         (tmp / "maps").mkdir()
         for m in result.maps:
@@ -79,6 +97,59 @@ def write_run(
     return out_dir
 
 
+def _write_segments(result: RunResult, path: Path) -> None:
+    """The first and last frames' segment labels and, per segment, the maps it registered to
+    (``*_registered``: rows of (segment id, index into ``map_ids``))."""
+    arrays: dict[str, np.ndarray] = {}
+    map_ids = [r.id for r in result.records]
+    for name, snap in (("first", result.first_segments), ("last", result.last_segments)):
+        if snap is None:
+            continue
+        arrays[f"{name}_frame"] = np.array(snap.frame_index, np.int64)
+        arrays[f"{name}_labels"] = snap.labels.astype(np.int32)
+        rows = [
+            (s, map_ids.index(k))
+            for s, ks in sorted(snap.registered_to.items())
+            for k in ks
+            if k in map_ids
+        ]
+        arrays[f"{name}_registered"] = np.array(rows, np.int64).reshape(-1, 2)
+        arrays[f"{name}_ignored"] = np.array(snap.ignored, np.int64)
+    for k, split in enumerate(result.splits):
+        arrays[f"split_{k}_labels"] = split.segments.labels.astype(np.int32)
+    arrays["split_frames"] = np.array([sp.frame_index for sp in result.splits], np.int64)
+    arrays["split_parents"] = np.array([sp.parent for sp in result.splits], dtype=str)
+    np.savez_compressed(path, map_ids=np.array(map_ids, dtype=str), **arrays)
+
+
+def read_segments(path: str | Path) -> dict[str, SegmentSnapshot]:
+    """The snapshots written by :func:`write_run` to ``segments.npz``: "first", "last" and
+    "split <frame> <parent>" (labels only: the children's segments are in events.jsonl)."""
+    out = {}
+    with np.load(path, allow_pickle=False) as z:
+        for k, (frame, parent) in enumerate(
+            zip(z["split_frames"].tolist(), z["split_parents"].tolist(), strict=True)
+        ):
+            out[f"split {frame} {parent}"] = SegmentSnapshot(
+                int(frame), z[f"split_{k}_labels"].astype(np.int32), {}
+            )
+        map_ids = [str(x) for x in z["map_ids"]]
+        for name in ("first", "last"):
+            if f"{name}_labels" not in z.files:
+                continue
+            registered: dict[int, list[str]] = {}
+            for s, k in z[f"{name}_registered"].tolist():
+                registered.setdefault(int(s), []).append(map_ids[int(k)])
+            out[name] = SegmentSnapshot(
+                int(z[f"{name}_frame"]),
+                z[f"{name}_labels"].astype(np.int32),
+                registered,
+                {},
+                z[f"{name}_ignored"].astype(int).tolist(),
+            )
+    return out
+
+
 def _write_frames_csv(result: RunResult, path: Path) -> None:
     stages = sorted({k for r in result.reports for k in r.timing_ms})
     with path.open("w", newline="") as f:
@@ -93,6 +164,8 @@ def _write_frames_csv(result: RunResult, path: Path) -> None:
                 "points",
                 "planes",
                 "inliers",
+                "maps_active",
+                "splits",
                 "reason",
                 *[f"{s}_ms" for s in stages],
             ]
@@ -109,7 +182,63 @@ def _write_frames_csv(result: RunResult, path: Path) -> None:
                     r.num_points,
                     r.num_planes,
                     r.num_inliers,
+                    len(r.maps),
+                    r.splits,
                     r.reason or "",
                     *[f"{r.timing_ms[s]:.3f}" if s in r.timing_ms else "" for s in stages],
                 ]
             )
+
+
+def load_run(run_dir: str | Path):
+    """The parts of a run folder the evaluation needs: summary, frames, events, segments and
+    every saved map. Missing or corrupt files are InputErrors naming them."""
+    from gtsam_ip.errors import InputError
+    from gtsam_ip.eval.discovery import RunData
+    from gtsam_ip.mapping.ids import LandmarkIds
+    from gtsam_ip.mapping.persistence import load_map
+
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        raise InputError(run_dir, "no such run folder")
+    summary_path = run_dir / "summary.json"
+    if not summary_path.is_file():
+        raise InputError(run_dir, "not a run folder (no summary.json)")
+    try:
+        summary = json.loads(summary_path.read_text())
+        entries = {str(m["id"]): m for m in summary["maps"]}
+    except (ValueError, KeyError, TypeError) as exc:
+        raise InputError(summary_path, f"corrupt ({type(exc).__name__}: {exc})") from None
+    if not entries:
+        raise InputError(run_dir, "the run has no maps (no map was started)")
+    events_path = run_dir / "events.jsonl"
+    try:
+        events = [json.loads(line) for line in events_path.read_text().splitlines() if line]
+    except FileNotFoundError:
+        raise InputError(events_path, "missing") from None
+    except ValueError as exc:
+        raise InputError(events_path, f"corrupt ({exc})") from None
+    segments_path = run_dir / "segments.npz"
+    try:
+        segments = read_segments(segments_path)
+    except FileNotFoundError:
+        raise InputError(segments_path, "missing") from None
+    except (ValueError, KeyError, OSError) as exc:
+        raise InputError(segments_path, f"corrupt ({type(exc).__name__}: {exc})") from None
+    ids = LandmarkIds()
+    maps = {k: load_map(run_dir / "maps" / k / "map", ids) for k in entries}
+    frames = _read_frames_csv(run_dir / "frames.csv")
+    return RunData(maps, entries, segments, events), summary, frames
+
+
+def _read_frames_csv(path: Path) -> dict[int, str]:
+    """frames.csv: frame index -> timestamp text (empty for a frame that was not read)."""
+    from gtsam_ip.errors import InputError
+
+    try:
+        with path.open(newline="") as f:
+            return {int(r["frame"]): r["timestamp_s"] for r in csv.DictReader(f)}
+    except FileNotFoundError:
+        raise InputError(path, "missing") from None
+    except (ValueError, KeyError, TypeError) as exc:
+        raise InputError(path, f"corrupt ({type(exc).__name__}: {exc})") from None

@@ -1,16 +1,23 @@
-"""The SLAM pipeline: a sequence source through the front end, registration and maps.
+"""The SLAM pipeline: one driver from a sequence through the front end, registration and map
+management to a :class:`~gtsam_ip.results.RunResult`.
 
-This module joins the stages; it does no file I/O (see :mod:`gtsam_ip.outputs`).
-In this version there is one map: the whole scene is one rigid body relative to
-the camera (e.g. a static scene seen by a moving camera). Classification, the
-contamination guard and the splitter build on :class:`Pipeline` in a later version.
+Per frame (method.md): the front end extracts points, planes and segments; every active map
+registers the frame (one descriptor matching pass for all maps); each map classifies the
+segments (Algorithm 1); the contamination guard holds back maps that share segments
+(eq. 5); maps with matched segments split (Algorithm 2), the others take the frame as a
+keyframe when the keyframe policy says so; segments no map knows go to the nearest map
+(III-F). The first usable frame starts one static map holding the whole scene; a static
+scene seen by a moving camera stays one map that never splits.
+
+This module does no file I/O (see :mod:`gtsam_ip.outputs`). :func:`run_sequence` is the one
+frame loop: the CLI, the tools, the fixtures and the tests all use it.
 """
 
 from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -18,17 +25,34 @@ from typing import Any
 import numpy as np
 
 from gtsam_ip.config import ConfigSection, bounded, load_yaml_mapping
-from gtsam_ip.errors import InputError
-from gtsam_ip.eval.report import MapEvaluation, evaluate_camera_trajectory
+from gtsam_ip.errors import GtsamIpError, InputError
 from gtsam_ip.frontend.config import FrontendConfig
 from gtsam_ip.frontend.extractor import FrontEnd
 from gtsam_ip.frontend.measurements import FrameMeasurements
+from gtsam_ip.management.classify import MATCHED, REGISTERED, SegmentClasses, classify_frame
+from gtsam_ip.management.config import ManagementConfig
+from gtsam_ip.management.contamination import find_contamination, maps_at_risk
+from gtsam_ip.management.mapset import FrameRegistration, MapSet, MapTrack
+from gtsam_ip.management.novel import assign_novel, novel_segments
+from gtsam_ip.management.refine import FrameInliers, refine_frames
+from gtsam_ip.management.splitter import (
+    DOMINANT,
+    SplitChild,
+    SplitPlan,
+    execute_split,
+    plan_split,
+)
 from gtsam_ip.mapping.config import MapConfig
 from gtsam_ip.mapping.object_map import ObjectMap
 from gtsam_ip.registration.config import RegistrationConfig
-from gtsam_ip.registration.ransac import refine_on_inliers
-from gtsam_ip.registration.register import register_frame
-from gtsam_ip.registration.types import RegistrationResult
+from gtsam_ip.results import (
+    FrameReport,
+    MapFrameReport,
+    MapRecord,
+    RunResult,
+    SegmentSnapshot,
+    SplitSnapshot,
+)
 from gtsam_ip.types import RGBDFrame
 
 log = logging.getLogger(__name__)
@@ -41,6 +65,7 @@ class PipelineConfig(ConfigSection):
     frontend: FrontendConfig = field(default_factory=FrontendConfig)
     registration: RegistrationConfig = field(default_factory=RegistrationConfig)
     mapping: MapConfig = field(default_factory=MapConfig)
+    management: ManagementConfig = field(default_factory=ManagementConfig)
     seed: int = bounded(
         0,
         0,
@@ -66,136 +91,24 @@ def load_config(path: str | Path | None) -> PipelineConfig:
     return PipelineConfig.from_dict(load_yaml_mapping(path), where=str(Path(path)))
 
 
-@dataclass
-class FrameReport:
-    """What happened to one frame."""
-
-    frame_index: int
-    timestamp_ns: int | None  # None for a frame that could not be read
-    registered: bool
-    reason: str | None = None
-    map_id: str | None = None
-    keyframe: bool = False
-    num_points: int = 0
-    num_planes: int = 0
-    num_inliers: int = 0
-    timing_ms: dict[str, float] = field(default_factory=dict)
-
-
-@dataclass
-class RunResult:
-    """The outcome of a run: per-frame reports and the maps, after the final optimisation."""
-
-    config: PipelineConfig
-    frames_total: int
-    reports: list[FrameReport]
-    maps: list[ObjectMap]
-    timestamps_ns: dict[int, int] = field(default_factory=dict)
-    #: Ground-truth camera poses T_world_cam of the processed frames that had them.
-    ground_truth_T_world_cam: dict[int, np.ndarray] = field(default_factory=dict)
-
-    def evaluation(self) -> list[MapEvaluation]:
-        """Errors of each static map's camera trajectory against the ground truth, if any."""
-        out = []
-        for m in self.maps:
-            if not m.static:
-                continue
-            est = {i: T for i, _, T in m.trajectory()}
-            ev = evaluate_camera_trajectory(m.id, est, self.ground_truth_T_world_cam)
-            if ev is not None:
-                out.append(ev)
-        return out
-
-    @property
-    def frames_processed(self) -> int:
-        return len(self.reports)
-
-    @property
-    def frames_registered(self) -> int:
-        return sum(r.registered for r in self.reports)
-
-    def timing_summary(self) -> dict[str, float]:
-        """Median milliseconds per stage and per frame ("total") over the processed frames."""
-        stages: dict[str, list[float]] = {}
-        for r in self.reports:
-            for k, v in r.timing_ms.items():
-                stages.setdefault(k, []).append(v)
-        return {k: round(float(np.median(v)), 3) for k, v in sorted(stages.items())}
-
-    def summary(self, evaluation: list[MapEvaluation] | None = None) -> dict[str, Any]:
-        """The ``summary.json`` document (schema in docs/outputs.md); ``evaluation`` passes
-        an already computed :meth:`evaluation`."""
-        if evaluation is None:
-            evaluation = self.evaluation()
-        return {
-            "frames_total": self.frames_total,
-            "frames_processed": self.frames_processed,
-            "frames_registered": self.frames_registered,
-            "keyframes": sum(r.keyframe for r in self.reports),
-            "unregistered": [
-                {"frame": r.frame_index, "reason": r.reason}
-                for r in self.reports
-                if not r.registered
-            ],
-            "maps": [
-                {
-                    "id": m.id,
-                    "parent": m.parent,
-                    "static": m.static,
-                    "keyframes": len(m.keyframes),
-                    "frames_registered": m.frames_registered,
-                    "point_landmarks": m.num_point_landmarks,
-                    "plane_landmarks": m.num_plane_landmarks,
-                    "factors": dict(sorted(m.factor_counts().items())),
-                }
-                for m in self.maps
-            ],
-            "timing_ms": self.timing_summary(),
-            "evaluation": [e.summary() for e in evaluation],
-        }
-
-
-@dataclass
-class FrameInliers:
-    """A frame's registration inliers, kept for the final refinement (a few kB per frame)."""
-
-    p_cam: np.ndarray  # (I, 3) inlier point measurements
-    point_landmarks: np.ndarray  # (I,) their landmark ids
-    planes_cam: np.ndarray  # (Q, 4) inlier plane measurements
-    plane_landmarks: np.ndarray  # (Q,) their plane landmark ids
-    focal_px: float
-
-    @classmethod
-    def of(cls, meas: FrameMeasurements, reg: RegistrationResult) -> FrameInliers:
-        planes = [meas.planes[int(i)].plane_cam for i in reg.inlier_planes]
-        return cls(
-            p_cam=meas.points.p_cam[reg.inlier_points].copy(),
-            point_landmarks=np.asarray(reg.inlier_point_landmarks, dtype=np.int64).copy(),
-            planes_cam=np.array(planes, dtype=float).reshape(-1, 4),
-            plane_landmarks=np.asarray(reg.inlier_plane_landmarks, dtype=np.int64).copy(),
-            focal_px=0.5 * (meas.intrinsics.fx + meas.intrinsics.fy),
-        )
-
-
 class Pipeline:
-    """Single-map sparse RGB-D SLAM: feed frames in order with :meth:`process`."""
+    """Multi-map sparse RGB-D SLAM: feed frames in order with :meth:`process`."""
 
     def __init__(self, config: PipelineConfig | None = None):
         self.config = config or PipelineConfig()
         self.frontend = FrontEnd(self.config.frontend)
-        self.maps: list[ObjectMap] = []
+        self.maps = MapSet()
         self.reports: list[FrameReport] = []
-        self._T_map_cam_last: np.ndarray | None = None
-        # Registration inliers of non-keyframe frames, for the final refinement.
-        self._inliers: dict[int, tuple[int, FrameInliers]] = {}
+        self.events: list[dict[str, Any]] = []
+        self._splits: list[SplitSnapshot] = []
+        self._first_segments: SegmentSnapshot | None = None
+        self._last_segments: SegmentSnapshot | None = None
+        self._first_rgb: np.ndarray | None = None
+        self._intrinsics = None
         self._gt_T_world_cam: dict[int, np.ndarray] = {}
 
-    @property
-    def map(self) -> ObjectMap | None:
-        return self.maps[0] if self.maps else None
-
     def process(self, frame: RGBDFrame) -> FrameReport:
-        """Register one frame (starting the map with the first usable one); its report.
+        """Process one frame (the first usable one starts the static map); its report.
 
         A frame the front end rejects (images of the wrong shape or type) is reported
         unregistered with the reason; the run goes on.
@@ -209,18 +122,32 @@ class Pipeline:
             return self.skip(frame.index, f"unusable frame: {exc}", frame.timestamp_ns)
         timing = {f"frontend_{k}": v for k, v in meas.timing_ms.items() if k != "total"}
         timing["frontend"] = meas.timing_ms.get("total", (time.perf_counter() - t0) * 1e3)
+        return self.process_measurements(meas, timing, t0)
+
+    def process_measurements(
+        self,
+        meas: FrameMeasurements,
+        timing_ms: dict[str, float] | None = None,
+        t_start: float | None = None,
+    ) -> FrameReport:
+        """Process one frame's measurements (from this front end or another); its report.
+
+        ``timing_ms`` holds the stages already timed; ``t_start`` (``time.perf_counter``)
+        when the frame's processing began, for its total time.
+        """
+        t0 = time.perf_counter() if t_start is None else t_start
         report = FrameReport(
-            frame_index=frame.index,
-            timestamp_ns=frame.timestamp_ns,
+            frame_index=meas.frame_index,
+            timestamp_ns=meas.timestamp_ns,
             registered=False,
             num_points=len(meas.points),
             num_planes=len(meas.planes),
-            timing_ms=timing,
+            timing_ms=dict(timing_ms or {}),
         )
-        if self.map is None:
-            self._start_map(meas, report)
+        if not self.maps.active():
+            self._start(meas, report)
         else:
-            self._track(meas, report)
+            self._step(meas, report)
         report.timing_ms["total"] = (time.perf_counter() - t0) * 1e3
         self.reports.append(report)
         if not report.registered:
@@ -234,8 +161,9 @@ class Pipeline:
         log.info("frame %d not registered: %s", frame_index, reason)
         return report
 
-    def _start_map(self, meas: FrameMeasurements, report: FrameReport) -> None:
-        usable = [s for s in meas.segments if not s.ignored]
+    # ------------------------------------------------------------------ the first map
+    def _start(self, meas: FrameMeasurements, report: FrameReport) -> None:
+        usable = meas.active_segment_ids()
         if not usable or (
             len(meas.points) < self.config.registration.min_inliers and len(meas.planes) < 3
         ):
@@ -245,103 +173,366 @@ class Pipeline:
             )
             return
         t = time.perf_counter()
-        m = ObjectMap("m0", self.config.mapping, parent=None, static=True)
-        m.initialize(meas)  # records the frame as the first keyframe, at the identity
-        self.maps.append(m)
-        self._T_map_cam_last = np.eye(4)
+        m = ObjectMap(self.maps.new_map_id(), self.config.mapping, static=True, ids=self.maps.ids)
+        m.initialize(meas)  # the frame is the first keyframe, at the identity
+        self.maps.add(m, meas.frame_index, np.eye(4))
+        self._event(
+            meas,
+            "map_created",
+            map=m.id,
+            parent=None,
+            reason="start",
+            static=True,
+            segments=usable,
+            point_landmarks=m.num_point_landmarks,
+            plane_landmarks=m.num_plane_landmarks,
+        )
         report.registered, report.keyframe, report.map_id = True, True, m.id
         report.num_inliers = len(meas.points)
+        report.maps[m.id] = MapFrameReport(True, None, len(meas.points), True)
+        classes = {m.id: SegmentClasses(m.id, registered=set(usable))}
+        self._remember_segments(meas, classes)
+        self._first_rgb = np.array(meas.frame.rgb) if meas.frame is not None else None
+        self._intrinsics = meas.intrinsics
         report.timing_ms["mapping"] = (time.perf_counter() - t) * 1e3
 
-    def _track(self, meas: FrameMeasurements, report: FrameReport) -> None:
-        m = self.map
-        assert m is not None
+    # ------------------------------------------------------------------ every later frame
+    def _step(self, meas: FrameMeasurements, report: FrameReport) -> None:
+        cfg = self.config
         t = time.perf_counter()
-        reg = register_frame(
-            meas,
-            m.landmarks(),
-            self.config.registration,
-            seed=self.config.seed + meas.frame_index,
-            T_map_cam_guess=self._T_map_cam_last,
-        )
+        regs = self.maps.register(meas, cfg.registration, seed=cfg.seed + meas.frame_index)
         report.timing_ms["registration"] = (time.perf_counter() - t) * 1e3
-        if not reg.success:
-            report.reason = reg.reason
-            return
-        report.registered, report.map_id = True, m.id
-        report.num_inliers = len(reg.inlier_points)
-        self._T_map_cam_last = reg.T_map_cam
         t = time.perf_counter()
-        if m.is_new_keyframe(reg.T_map_cam):
-            m.add_keyframe(meas, reg)
-            m.optimize()
-            report.keyframe = True
-        else:
-            m.record_frame(meas.frame_index, meas.timestamp_ns, reg.T_map_cam)
-            if self.config.final_refine:
-                self._inliers[meas.frame_index] = (meas.timestamp_ns, FrameInliers.of(meas, reg))
-        report.timing_ms["mapping"] = (time.perf_counter() - t) * 1e3
 
-    def _refine_frames(self, m: ObjectMap) -> None:
-        """Re-solve the non-keyframe poses of ``m`` on their inliers, final landmarks."""
-        view = m.landmarks()
-        point_row = {int(j): i for i, j in enumerate(view.point_ids)}
-        plane_row = {int(j): i for i, j in enumerate(view.plane_ids)}
-        T_now = {i: T for i, _, T in m.trajectory()}
-        for frame_index, (ts, inl) in sorted(self._inliers.items()):
-            if frame_index not in T_now:
-                continue
-            keep = [k for k, j in enumerate(inl.point_landmarks) if int(j) in point_row]
-            rows = [point_row[int(inl.point_landmarks[k])] for k in keep]
-            pl_keep = [k for k, j in enumerate(inl.plane_landmarks) if int(j) in plane_row]
-            planes_map = view.planes_map[[plane_row[int(inl.plane_landmarks[k])] for k in pl_keep]]
-            planes_cam = inl.planes_cam[pl_keep]
-            T0 = T_now[frame_index]
-            # Align plane signs under the current pose (registration may match either side).
-            if len(planes_cam):
-                flip = np.einsum("ij,nj,ni->n", T0[:3, :3], planes_cam[:, :3], planes_map[:, :3])
-                planes_map = planes_map * np.where(flip < 0, -1.0, 1.0)[:, None]
-            T = refine_on_inliers(
-                T0,
-                inl.p_cam[keep],
-                view.p_map[rows],
-                planes_cam,
-                planes_map,
-                self.config.registration,
-                inl.focal_px,
+        # 1. Classification (Algorithm 1) and the contamination guard (eq. 5).
+        classes = {k: classify_frame(meas, k, fr.result, cfg.management) for k, fr in regs.items()}
+        contamination = find_contamination(list(classes.values()))
+        at_risk = maps_at_risk(contamination)
+        for c in contamination:
+            self._event(meas, "contamination_skip", **c.to_dict())
+        foreign = _foreign_points(regs)
+
+        # 2. Which maps split, which want a keyframe.
+        plans: dict[str, SplitPlan] = {}
+        wants_keyframe: dict[str, bool] = {}
+        for track in self.maps.active():
+            k, fr = track.id, regs[track.id]
+            r = fr.result
+            report.maps[k] = MapFrameReport(
+                r.success,
+                r.reason,
+                len(r.inlier_points),
+                at_risk=k in at_risk,
+                classes=classes[k].to_dict(),
             )
-            if T is not None:
-                m.record_frame(frame_index, ts, T)
+            if not r.success:
+                self._event(meas, "tracking_lost", map=k, reason=r.reason)
+                continue
+            track.T_map_cam_last = r.T_map_cam
+            if k in at_risk:
+                continue
+            if classes[k].matched:
+                plan = plan_split(
+                    meas,
+                    track.map,
+                    r,
+                    fr.matches,
+                    classes[k].registered,
+                    classes[k].matched,
+                    cfg.management,
+                    cfg.registration,
+                    seed=cfg.seed + meas.frame_index,
+                )
+                if plan.deferred:
+                    self._event(meas, "split_deferred", map=k, segments=plan.deferred)
+                if plan.splits:
+                    plans[k] = plan
+                    continue
+            wants_keyframe[k] = track.map.is_new_keyframe(r.T_map_cam)
+
+        # 3. Segments no map knows (III-F): candidates are the managed maps and split halves.
+        candidates: dict[tuple[str, int | None], list[int]] = {}
+        for k in wants_keyframe:
+            candidates[(k, None)] = sorted(classes[k].registered)
+        for k, plan in plans.items():
+            candidates[(k, DOMINANT)] = plan.registered
+            for gi, g in enumerate(plan.groups):
+                candidates[(k, gi)] = g.segments
+        novel: dict[tuple[str, int | None], list[int]] = {}
+        for a in assign_novel(meas, novel_segments(meas, classes.values()), candidates):
+            if a.target is None:
+                self._event(meas, "novel_segment_unassigned", segment=a.segment)
+                continue
+            novel.setdefault(a.target, []).append(a.segment)
+            self._event(
+                meas,
+                "novel_segment_assigned",
+                segment=a.segment,
+                map=a.target[0],
+                half=_half_name(a.target[1]),
+                distance_m=round(a.distance_m, 4),
+            )
+
+        # 4. Splits, keyframes, tracking.
+        children: dict[str, list[int]] = {}
+        for k, plan in plans.items():
+            made = self._split(
+                meas, self.maps[k], regs[k], plan, novel, foreign[k], report, classes
+            )
+            children.update({c.map.id: c.segments for c in made})
+        for k, want in wants_keyframe.items():
+            track, r = self.maps[k], regs[k].result
+            extra = novel.get((k, None), [])
+            segs = sorted(classes[k].registered | set(extra))
+            if (want or extra) and segs:
+                kf = track.map.add_keyframe(meas, r, segs, exclude_points=foreign[k])
+                track.map.optimize()
+                report.maps[k].keyframe = True
+                self._event(
+                    meas, "keyframe_added", map=k, keyframe=kf, segments=segs, novel_segments=extra
+                )
+            else:
+                self._track_frame(track, meas, r)
+        for k in regs:  # in map order: deterministic
+            if k in at_risk and regs[k].result.success:
+                self._track_frame(self.maps[k], meas, regs[k].result)
+
+        report.timing_ms["mapping"] = (time.perf_counter() - t) * 1e3
+        self._remember_segments(meas, self._after_management(classes, novel, children))
+        self._fill_summary(report)
+
+    def _after_management(
+        self, classes: dict[str, SegmentClasses], novel: dict, children: dict[str, list[int]]
+    ) -> dict:
+        """The frame's segments by map after this frame's splits and novel assignments: a
+        split map's segments as its children took them, novel segments with their maps."""
+        out = {}
+        for k, c in classes.items():
+            track = self.maps[k]
+            if track.active:
+                extra = set(novel.get((k, None), []))
+                out[k] = SegmentClasses(k, c.registered | extra, c.matched, c.unmatched - extra)
+        for child, segs in children.items():
+            out[child] = SegmentClasses(child, registered=set(segs))
+        return out
+
+    def _track_frame(self, track: MapTrack, meas: FrameMeasurements, r) -> None:
+        track.map.record_frame(meas.frame_index, meas.timestamp_ns, r.T_map_cam)
+        if self.config.final_refine:
+            track.inliers[meas.frame_index] = (meas.timestamp_ns, FrameInliers.of(meas, r))
+
+    def _split(
+        self,
+        meas: FrameMeasurements,
+        track: MapTrack,
+        fr: FrameRegistration,
+        plan: SplitPlan,
+        novel: dict,
+        foreign: set[int],
+        report: FrameReport,
+        classes: dict[str, SegmentClasses],
+    ) -> list[SplitChild]:
+        parent = track.map
+        halves = {gi: segs for (k, gi), segs in novel.items() if k == parent.id}
+        children = execute_split(
+            plan,
+            meas,
+            parent,
+            self.maps.new_map_id,
+            self.maps.ids,
+            halves,
+            foreign,
+            self.config.management,
+        )
+        self.maps.end(parent.id, meas.frame_index, [c.map.id for c in children])
+        for c in children:
+            c.map.optimize()
+            child = self.maps.add(c.map, meas.frame_index, c.T_map_cam)
+            if plan.mode == "history":
+                child.inliers = self._inherited_frames(c.map, track.inliers)
+            if not c.keyframe and c.registration is not None:
+                self._track_frame(child, meas, c.registration)
+            self._event(
+                meas,
+                "map_created",
+                map=c.map.id,
+                parent=parent.id,
+                reason="split",
+                role=c.role,
+                static=c.map.static,
+                segments=c.segments,
+                keyframes=len(c.map.keyframes),
+                point_landmarks=c.map.num_point_landmarks,
+                plane_landmarks=c.map.num_plane_landmarks,
+            )
+        self._event(
+            meas,
+            "split",
+            map=parent.id,
+            mode=plan.mode,
+            children=[c.map.id for c in children],
+            dominant=children[0].map.id,
+            moved=[c.map.id for c in children[1:]],
+            segments={c.map.id: c.segments for c in children},
+            point_landmarks={c.map.id: c.map.num_point_landmarks for c in children},
+            plane_landmarks={c.map.id: c.map.num_plane_landmarks for c in children},
+            registered=plan.registered,
+            matched=sorted(classes[parent.id].matched),
+        )
+        report.splits += 1
+        if meas.frame is not None:
+            self._splits.append(
+                SplitSnapshot(
+                    meas.frame_index,
+                    parent.id,
+                    [c.map.id for c in children],
+                    np.array(meas.frame.rgb),
+                    _segment_snapshot(meas, {parent.id: classes[parent.id]}),
+                )
+            )
+        return children
+
+    def _inherited_frames(self, child: ObjectMap, inliers: dict) -> dict:
+        """The parent's non-keyframe frames in which the child's landmarks were seen with the
+        parent; the others leave the child's trajectory (that part was not seen, or had
+        already moved)."""
+        own = set(child.point_landmark_ids().tolist()) | {
+            -1 - j for j in child.plane_landmark_ids().tolist()
+        }
+        need = self.config.management.split_frame_min_inliers
+        keep, drop = {}, []
+        for f, (ts, inl) in inliers.items():
+            seen = np.isin(inl.point_landmarks, list(own)).sum() + sum(
+                -1 - int(j) in own for j in inl.plane_landmarks
+            )
+            if seen >= need:
+                keep[f] = (ts, inl)
+            else:
+                drop.append(f)
+        child.forget_frames(drop)
+        return keep
+
+    # ------------------------------------------------------------------ bookkeeping
+    def _event(self, meas: FrameMeasurements, kind: str, **fields: Any) -> None:
+        self.events.append({"frame": int(meas.frame_index), "event": kind, **fields})
+
+    def _remember_segments(self, meas: FrameMeasurements, classes: dict) -> None:
+        snap = _segment_snapshot(meas, classes)
+        if self._first_segments is None:
+            self._first_segments = snap
+        self._last_segments = snap
+
+    def _fill_summary(self, report: FrameReport) -> None:
+        static = self.maps.static()
+        order = [static.id] if static is not None and static.id in report.maps else []
+        order += [k for k in report.maps if k not in order]
+        for k in order:
+            mr = report.maps[k]
+            if mr.registered:
+                report.registered, report.map_id, report.num_inliers = True, k, mr.num_inliers
+                break
+        else:
+            reasons = {k: mr.reason for k, mr in report.maps.items()}
+            if len(reasons) == 1:
+                report.reason = next(iter(reasons.values()))
+            else:
+                report.reason = "; ".join(f"map {k}: {v}" for k, v in reasons.items()) or None
+        report.keyframe = any(mr.keyframe for mr in report.maps.values()) or report.splits > 0
 
     def finish(self, frames_total: int) -> RunResult:
-        """Final optimisation of every map; the result of the run."""
-        for m in self.maps:
-            m.optimize()
-            if self.config.final_refine:
-                self._refine_frames(m)
+        """Final optimisation (and refinement) of every map; the result of the run."""
+        for track in self.maps.tracks():
+            track.map.optimize()
+            if self.config.final_refine and track.inliers:
+                refine_frames(
+                    track.map,
+                    track.inliers,
+                    self.config.registration,
+                    self.config.management.min_refine_inliers,
+                )
         self.frontend.close()
         return RunResult(
             config=self.config,
             frames_total=frames_total,
             reports=self.reports,
-            maps=self.maps,
+            records=[MapRecord.of(t) for t in self.maps.tracks()],
+            events=self.events,
             timestamps_ns={
                 r.frame_index: r.timestamp_ns for r in self.reports if r.timestamp_ns is not None
             },
             ground_truth_T_world_cam=dict(self._gt_T_world_cam),
+            splits=self._splits,
+            first_segments=self._first_segments,
+            last_segments=self._last_segments,
+            first_rgb=self._first_rgb,
+            intrinsics=self._intrinsics,
         )
 
 
 def run_sequence(
-    frames: Iterable[RGBDFrame],
-    frames_total: int,
+    frames: Sequence[RGBDFrame],
     config: PipelineConfig | None = None,
+    *,
+    max_frames: int | None = None,
+    frames_total: int | None = None,
     on_frame: Callable[[FrameReport], None] | None = None,
 ) -> RunResult:
-    """Run the pipeline over ``frames`` (already limited by the caller) and finish."""
+    """The frame loop: process ``frames[0 .. max_frames)`` in order and finish.
+
+    ``frames`` is anything with ``len`` and integer indexing: a
+    :class:`~gtsam_ip.io.source.SequenceSource` (a frame that cannot be read, a
+    ``GtsamIpError``, is reported unregistered and the run goes on) or a list of frames.
+    ``frames_total`` (default ``len(frames)``) is reported in the summary; ``on_frame`` is
+    called with each frame's report (progress bars, benchmarks).
+    """
+    total = len(frames) if frames_total is None else int(frames_total)
+    n = len(frames) if max_frames is None else min(len(frames), int(max_frames))
     pipe = Pipeline(config)
-    for frame in frames:
-        report = pipe.process(frame)
-        if on_frame is not None:
-            on_frame(report)
-    return pipe.finish(frames_total)
+    try:
+        for i in range(n):
+            try:
+                frame = frames[i]
+            except GtsamIpError as exc:
+                report = pipe.skip(i, f"cannot read the frame: {exc}")
+            else:
+                report = pipe.process(frame)
+            if on_frame is not None:
+                on_frame(report)
+    except BaseException:
+        pipe.frontend.close()
+        raise
+    return pipe.finish(total)
+
+
+# ---------------------------------------------------------------------- helpers
+def _foreign_points(regs: dict[str, FrameRegistration]) -> dict[str, set[int]]:
+    """Per map, the point measurements matched to OTHER maps (never added to this one)."""
+    matched = {k: set(fr.matches.meas_idx.tolist()) for k, fr in regs.items()}
+    every = set().union(*matched.values()) if matched else set()
+    return {k: every - own for k, own in matched.items()}
+
+
+def _half_name(gi: int | None) -> str:
+    return "map" if gi is None else ("dominant" if gi == DOMINANT else f"moved {gi}")
+
+
+def _segment_snapshot(
+    meas: FrameMeasurements, classes: dict[str, SegmentClasses]
+) -> SegmentSnapshot:
+    registered_to: dict[int, list[str]] = {}
+    per_segment: dict[int, dict[str, str]] = {}
+    for k, c in classes.items():
+        for s in c.registered:
+            registered_to.setdefault(s, []).append(k)
+        for name, segs in ((REGISTERED, c.registered), (MATCHED, c.matched)):
+            for s in segs:
+                per_segment.setdefault(s, {})[k] = name
+        for s in c.unmatched:
+            per_segment.setdefault(s, {})[k] = "unmatched"
+    return SegmentSnapshot(
+        meas.frame_index,
+        np.asarray(meas.segment_labels, np.int32).copy(),
+        {s: sorted(v) for s, v in sorted(registered_to.items())},
+        per_segment,
+        [s.id for s in meas.segments if s.ignored],
+    )

@@ -16,6 +16,7 @@ from gtsam_ip.config import ConfigSection, bounded
 from gtsam_ip.config_doc import PAPER_NUMBERS, changed_keys, describe, dump_yaml, yaml_value
 from gtsam_ip.errors import ConfigError
 from gtsam_ip.frontend.config import FrontendConfig
+from gtsam_ip.management.config import ManagementConfig
 from gtsam_ip.mapping.config import MapConfig
 from gtsam_ip.pipeline import PipelineConfig, load_config
 from gtsam_ip.registration.config import RegistrationConfig
@@ -187,8 +188,12 @@ def test_the_paper_numbers_are_the_defaults():
     assert defaults["mapping.keyframe_translation_m"] == 0.05
     assert defaults["mapping.keyframe_rotation_rad"] == 0.087
     assert defaults["registration.ratio"] == 0.8
+    assert defaults["management.registered_ratio"] == 0.7
+    assert defaults["management.matched_threshold"] == 10
     marked = {d.path for d in describe(PipelineConfig) if d.paper}
     assert marked == {
+        "management.registered_ratio",
+        "management.matched_threshold",
         "frontend.min_segment_measurements",
         "mapping.keyframe_translation_m",
         "mapping.keyframe_rotation_rad",
@@ -207,10 +212,11 @@ def test_describe_lists_every_leaf_key_with_a_doc(cls):
     docs = describe(cls)
     paths = [d.path for d in docs]
     assert len(paths) == len(set(paths))
-    if cls is PipelineConfig:  # three sections plus the run's own keys
-        expected = sum(
-            len(dataclasses.fields(c)) for c in (FrontendConfig, RegistrationConfig, MapConfig)
-        ) + (len(dataclasses.fields(PipelineConfig)) - 3)
+    if cls is PipelineConfig:  # four sections plus the run's own keys
+        sections = (FrontendConfig, RegistrationConfig, MapConfig, ManagementConfig)
+        expected = sum(len(dataclasses.fields(c)) for c in sections) + (
+            len(dataclasses.fields(PipelineConfig)) - len(sections)
+        )
     else:
         expected = len(dataclasses.fields(cls))
     assert len(docs) == expected

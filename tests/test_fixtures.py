@@ -51,3 +51,35 @@ def test_the_comparison_sees_a_moved_pose_and_a_changed_graph(rerun):
     assert any(d.startswith("keyframes at frames") for d in diffs)
     assert any(d.startswith("factor counts") for d in diffs)
     assert any(d.startswith("missing variables x") for d in diffs)
+
+
+MULTI = Path(__file__).parent / "fixtures" / "three_objects"
+
+
+@pytest.fixture(scope="module")
+def rerun_multi():
+    return run_fixture(load_manifest(MULTI))
+
+
+def test_the_multi_map_fixture_is_reproduced(rerun_multi):
+    assert [m.id for m in rerun_multi] == ["m0", "m1", "m2", "m3", "m4"]
+    diffs = compare_fixture(MULTI, rerun_multi)
+    assert not diffs, "graph regression (see tools/regen_fixtures.py):\n" + "\n".join(diffs)
+    for m in rerun_multi:
+        m.validate()
+
+
+def test_the_comparison_sees_a_factor_joining_other_keys(rerun_multi):
+    saved = load_map(MULTI / "maps" / "m2")
+    m = next(mm for mm in rerun_multi if mm.id == "m2")
+    assert compare_maps(saved, m) == []
+    state = m.export_state()
+    i = next(k for k, r in enumerate(state.factors) if r.kind == "point")
+    j = next(
+        r.landmark
+        for r in state.factors
+        if r.kind == "point" and r.landmark != state.factors[i].landmark
+    )
+    state.factors[i].landmark = j  # the same counts, one factor on another landmark
+    diffs = compare_maps(saved, ObjectMap.from_state(state))
+    assert any(d.startswith("factors join other keys") for d in diffs), diffs

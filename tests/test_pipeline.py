@@ -1,4 +1,4 @@
-"""The single-map pipeline on the committed moving-camera sequence and on bad frames.
+"""The pipeline on the committed moving-camera sequence (one map) and on bad frames.
 
 The sequence (30 frames of a static scene seen by a moving camera, ground-truth camera
 poses) is run twice in this module: once for accuracy, once more for determinism. Bad
@@ -35,7 +35,7 @@ def frames():
 
 @pytest.fixture(scope="module")
 def full_run(frames):
-    return run_sequence(iter(frames), len(frames))
+    return run_sequence(frames)
 
 
 def black(frame):
@@ -94,8 +94,8 @@ def test_relative_pose_error_meets_the_targets(full_run, frames):
 
 def test_two_runs_in_one_process_give_identical_results(full_run, frames):
     # Another run in between draws from OpenCV's RNG (FLANN) in this thread.
-    run_sequence(frames[5:0:-1], 5)
-    again = run_sequence(iter(frames), len(frames))
+    run_sequence(frames[5:0:-1], frames_total=5)
+    again = run_sequence(frames)
     a, b = poses(full_run), poses(again)
     assert a.keys() == b.keys()
     for i in a:
@@ -134,7 +134,7 @@ def test_summary_has_the_documented_keys(full_run):
 
 
 def test_textureless_frames_cannot_start_a_map(frames):
-    result = run_sequence([black(f) for f in frames[:3]], 3)
+    result = run_sequence([black(f) for f in frames[:3]], frames_total=3)
     assert result.maps == [] and result.frames_registered == 0
     assert [u["frame"] for u in result.summary()["unregistered"]] == [0, 1, 2]
     for r in result.reports:
@@ -145,7 +145,8 @@ def test_textureless_frames_cannot_start_a_map(frames):
 
 
 def test_frames_without_valid_depth_cannot_start_a_map(frames):
-    result = run_sequence([no_depth(f) for f in frames[:2]] + [no_depth(black(frames[2]))], 3)
+    bad = [no_depth(f) for f in frames[:2]] + [no_depth(black(frames[2]))]
+    result = run_sequence(bad, frames_total=3)
     assert result.maps == []
     assert [(r.frame_index, r.reason) for r in result.reports] == [
         (i, NO_MAP_FROM_NAN) for i in range(3)
@@ -155,7 +156,7 @@ def test_frames_without_valid_depth_cannot_start_a_map(frames):
 
 def test_the_map_starts_at_the_first_usable_frame(frames):
     seq = [black(frames[0]), no_depth(frames[1]), frames[2], frames[3]]
-    result = run_sequence(seq, 4)
+    result = run_sequence(seq, frames_total=4)
     assert [r.registered for r in result.reports] == [False, False, True, True]
     (m,) = result.maps
     assert m.keyframes[0].frame_index == 2
@@ -167,7 +168,7 @@ def test_the_map_starts_at_the_first_usable_frame(frames):
 
 def test_bad_frames_mid_sequence_are_reported_and_the_run_goes_on(frames):
     seq = [black(f) if f.index == 4 else no_depth(f) if f.index == 6 else f for f in frames[:10]]
-    result = run_sequence(seq, 10)
+    result = run_sequence(seq, frames_total=10)
     unregistered = {u["frame"]: u["reason"] for u in result.summary()["unregistered"]}
     assert sorted(unregistered) == [4, 6]
     for reason in unregistered.values():
@@ -183,7 +184,7 @@ def test_bad_frames_mid_sequence_are_reported_and_the_run_goes_on(frames):
 
 def test_a_frame_of_the_wrong_shape_is_reported_not_raised(frames):
     gray = dataclasses.replace(frames[1], rgb=frames[1].rgb[:, :, 0])
-    result = run_sequence([frames[0], gray, frames[2]], 3)
+    result = run_sequence([frames[0], gray, frames[2]], frames_total=3)
     assert [r.registered for r in result.reports] == [True, False, True]
     assert result.reports[1].reason.startswith("unusable frame: frame 1: rgb must be (H, W, 3)")
 
@@ -211,14 +212,18 @@ def test_a_skipped_frame_has_no_timestamp_in_the_outputs(frames, tmp_path):
 
 
 def test_a_run_without_a_map_writes_a_complete_folder(frames, tmp_path):
-    result = run_sequence([no_depth(frames[0])], 1)
+    result = run_sequence([no_depth(frames[0])], frames_total=1)
     out = write_run(result, tmp_path / "run", extra={"sequence": "x"})
     assert sorted(p.name for p in out.iterdir()) == [
         "config.yaml",
+        "events.jsonl",
         "frames.csv",
         "maps",
+        "pictures",
+        "segments.npz",
         "summary.json",
     ]
+    assert (out / "events.jsonl").read_text() == ""
     assert list((out / "maps").iterdir()) == []
     s = json.loads((out / "summary.json").read_text())
     assert s["maps"] == [] and s["frames_registered"] == 0 and s["sequence"] == "x"
@@ -229,7 +234,7 @@ def test_a_run_without_a_map_writes_a_complete_folder(frames, tmp_path):
 
 
 def test_a_single_frame_starts_a_map_and_writes_every_output(frames, tmp_path):
-    result = run_sequence(frames[:1], 1)
+    result = run_sequence(frames[:1], frames_total=1)
     assert result.frames_registered == 1 and result.summary()["keyframes"] == 1
     out = write_run(result, tmp_path / "run")
     lines = (out / "maps" / "m0" / "trajectory.tum").read_text().splitlines()

@@ -118,7 +118,7 @@ def test_run_exits_0_and_prints_what_it_did(e2e):
     r, out, _, _ = e2e
     assert_ok(r)
     assert r.stdout.startswith("processed 30 of 30 frames: 30 registered, ")
-    assert "map m0: " in r.stdout and f"results in {out}" in r.stdout
+    assert "map m0 (static): " in r.stdout and f"results in {out}" in r.stdout
 
 
 def test_config_yaml_is_the_config_used(e2e):
@@ -225,8 +225,11 @@ def test_textureless_and_depthless_frames_are_reported_unregistered(frames, tmp_
     assert "no map was started" in r.stdout
     assert sorted(p.name for p in out.iterdir()) == [
         "config.yaml",
+        "events.jsonl",
         "frames.csv",
         "maps",
+        "pictures",
+        "segments.npz",
         "summary.json",
     ]
     assert list((out / "maps").iterdir()) == []

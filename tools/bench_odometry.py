@@ -68,7 +68,7 @@ def main() -> None:
 
     from gtsam_ip.eval.trajectory import relative_pose_error
     from gtsam_ip.io import open_sequence
-    from gtsam_ip.pipeline import Pipeline, load_config
+    from gtsam_ip.pipeline import load_config, run_sequence
 
     ap = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -89,14 +89,10 @@ def main() -> None:
     if len(gt) < 2:
         raise SystemExit(f"{args.sequence}: needs ground-truth camera poses")
 
-    pipe = Pipeline(load_config(args.config))
-    times = []
-    for f in frames:
-        t0 = time.perf_counter()
-        pipe.process(f)
-        times.append((time.perf_counter() - t0) * 1e3)
-    result = pipe.finish(len(frames))
-    est = {i: T for i, _, T in result.maps[0].trajectory()} if result.maps else {}
+    result = run_sequence(frames, load_config(args.config))
+    times = [r.timing_ms["total"] for r in result.reports if "total" in r.timing_ms]
+    static = [m for m in result.final_maps if m.static]
+    est = {i: T for i, _, T in static[0].trajectory()} if static else {}
     ours = relative_pose_error(est, gt).summary()
 
     o3d_poses, o3d_times = open3d_odometry(frames)

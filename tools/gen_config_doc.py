@@ -29,9 +29,9 @@ INTRO = """\
 file is out of date. -->
 
 `gtsam-ip run` takes one YAML file, `--config FILE`, laid out like the tables below: the
-sections `frontend`, `registration` and `mapping` are mappings, and the keys of the run itself
-sit at the top level. Keys left out keep their defaults, so a file may hold only what it
-changes:
+sections `frontend`, `registration`, `mapping` and `management` are mappings, and the keys of
+the run itself sit at the top level. Keys left out keep their defaults, so a file may hold
+only what it changes:
 
 ```yaml
 seed: 3
@@ -71,11 +71,8 @@ parameters"); they are marked **Paper** in the tables.
 """
 
 PAPER_LATER = """\
-The paper's classification thresholds (δ_r = 0.7 for a registered segment, α_m = 10 matches
-for a matched segment) and the push-angle spread (σ_p = 0.4 rad) are not configuration keys
-yet: segment classification, map splitting and pushing come with the multi-map version, and
-they will take those defaults. The paper's other settings are this project's choices,
-documented per key below.
+The push-angle spread (σ_p = 0.4 rad) is not a configuration key yet: pushing comes with the
+robot. The paper's other settings are this project's choices, documented per key below.
 """
 
 SECTIONS = [
@@ -100,6 +97,13 @@ SECTIONS = [
         "MapConfig",
         "each object map (`gtsam_ip.mapping`): keyframe policy, the noise models of the GTSAM "
         "factors, the optimiser and the model (reconstruction).",
+    ),
+    (
+        "management",
+        "`management`",
+        "ManagementConfig",
+        "the set of maps (`gtsam_ip.management`): segment classification (Algorithm 1), "
+        "splitting (Algorithm 2), the static map and the final refinement.",
     ),
 ]
 

@@ -20,6 +20,8 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 FIXTURES = {
     # name: manifest (the configuration is the default one, stored in full)
     "moving_camera": {"sequence": "datasets/sequences/moving_camera.mcap", "max_frames": None},
+    # Three objects, two pushes: the map set splits twice (five maps, two of them ended).
+    "three_objects": {"sequence": "datasets/sequences/three_objects.mcap", "max_frames": None},
 }
 
 

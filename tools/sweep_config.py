@@ -15,7 +15,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import time
 from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
@@ -25,7 +24,7 @@ def main() -> None:
     import numpy as np
 
     from gtsam_ip.io import open_sequence
-    from gtsam_ip.pipeline import Pipeline, PipelineConfig
+    from gtsam_ip.pipeline import PipelineConfig, run_sequence
 
     ap = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -45,22 +44,18 @@ def main() -> None:
             for s in sections:
                 node = node[s]
             node[leaf] = value
-        pipe = Pipeline(PipelineConfig.from_dict(d, where="variant"))
-        times = []
-        for f in frames:
-            t0 = time.perf_counter()
-            pipe.process(f)
-            times.append(time.perf_counter() - t0)
-        result = pipe.finish(n)
+        result = run_sequence(frames, PipelineConfig.from_dict(d, where="variant"))
+        times = [r.timing_ms["total"] * 1e-3 for r in result.reports if "total" in r.timing_ms]
         evaluation = result.evaluation()
         if not evaluation:
             print(json.dumps(variant), "no ground truth or no map")
             continue
         s = evaluation[0].summary()
+        keyframes = len(result.record(s["map"]).map.keyframes)
         r, a = s["rpe_consecutive"], s["ate_aligned"]
         print(
             f"{json.dumps(variant)}: RPE {r['trans_median_mm']:.3f} mm {r['rot_median_deg']:.4f} "
-            f"deg, ATE {a['trans_rmse_mm']:.2f} mm, {len(result.maps[0].keyframes)} keyframes, "
+            f"deg, ATE {a['trans_rmse_mm']:.2f} mm, {keyframes} keyframes, "
             f"{np.median(times) * 1e3:.0f} ms/frame",
             flush=True,
         )

@@ -11,19 +11,34 @@ from gtsam_ip.cli.common import add_read_options, check_output, open_input, prog
 HELP = """\
 Run the per-object sparse RGB-D SLAM over a sequence and write its results.
 
-This version keeps one map: the scene is taken to move rigidly relative to the
-camera (a static scene seen by a moving camera). Outputs, written atomically:
+The run starts with one map of the whole scene. Every frame is registered to every map; a
+map whose segments were matched but did not follow its motion (part of it was pushed) is
+split into the part that stayed and the part(s) that moved; segments no map knows join the
+nearest map. A static scene seen by a moving camera stays one map. Outputs, written
+atomically:
 
   DIR/config.yaml               the configuration used (defaults + --config)
   DIR/summary.json              frames total/processed/registered, unregistered frames
-                                with the reason, maps, median timing per stage (ms)
+                                with the reason, every map with its place in the map
+                                tree, event counts, median timing per stage (ms)
   DIR/frames.csv                one row per processed frame
+  DIR/events.jsonl              one JSON object a line: maps made, keyframes, splits,
+                                contamination skips, novel segments, lost tracking
+  DIR/segments.npz              the first, last and split frames' segments and maps
+                                (what gtsam-ip evaluate reads)
+  DIR/pictures/                 split_f<frame>_<map>.png (segments by class at each
+                                split), models_first_view.png, map_tree.png
   DIR/maps/<id>/trajectory.tum  T_map_cam of every frame registered to the map (TUM
                                 format, timestamps in seconds: evo reads it)
   DIR/maps/<id>/model.ply       the map's coloured point-cloud model, map frame
   DIR/maps/<id>/map/            the saved map (GTSAM graph, values, planes, landmarks)
+  DIR/maps/<id>/evaluation.png  the static map's camera path against the ground truth,
+                                when the sequence has ground-truth camera poses
 
-The map frame is the camera frame of the map's first keyframe. See docs/outputs.md."""
+Every map of the run has a folder, maps ended by a split too (marked "split" in
+summary.json). The map frame is the camera frame of the map's first keyframe (a map split
+with history keeps its parent's). See docs/outputs.md; score the maps against a
+recording's ground truth with gtsam-ip evaluate."""
 
 
 def add_parser(sub) -> None:
@@ -49,9 +64,9 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from gtsam_ip.errors import GtsamIpError, InputError
+    from gtsam_ip.errors import InputError
     from gtsam_ip.outputs import write_run
-    from gtsam_ip.pipeline import Pipeline, load_config
+    from gtsam_ip.pipeline import load_config, run_sequence
 
     if args.max_frames is not None and args.max_frames < 1:
         raise InputError(None, f"--max-frames must be at least 1, got {args.max_frames}")
@@ -62,16 +77,9 @@ def run(args: argparse.Namespace) -> int:
         if total == 0:
             raise InputError(args.sequence, "the sequence has no frames")
         n = total if args.max_frames is None else min(total, args.max_frames)
-        pipe = Pipeline(config)
-        for i in progress(range(n), n, "run", args.quiet):
-            try:
-                frame = source[i]
-            except GtsamIpError as exc:
-                # One unreadable frame (e.g. a corrupt image) is reported, not fatal.
-                pipe.skip(i, f"cannot read the frame: {exc}")
-                continue
-            pipe.process(frame)
-        result = pipe.finish(total)
+        with progress(None, n, "run", args.quiet) as bar:
+            # A frame that cannot be read (e.g. a corrupt image) is reported, not fatal.
+            result = run_sequence(source, config, max_frames=n, on_frame=lambda _: bar.update())
     out = write_run(
         result, args.out, extra={"sequence": str(args.sequence)}, overwrite=args.overwrite
     )
@@ -95,10 +103,20 @@ def print_summary(s: dict, out: Path) -> None:
         print(f"  ... and {len(s['unregistered']) - MAX_LISTED} more (summary.json)")
     if not s["maps"]:
         print("no map was started")
-    for m in s["maps"]:
+    tree = s.get("map_tree", {})
+    if tree.get("splits"):
         print(
-            f"map {m['id']}: {m['keyframes']} keyframes, {m['point_landmarks']} point and "
-            f"{m['plane_landmarks']} plane landmarks"
+            f"{len(s['maps'])} maps, {tree['splits']} split: {len(tree['final'])} final maps, "
+            f"static map {tree['static']} (map tree: pictures/map_tree.png)"
+        )
+    for m in s["maps"]:
+        if m.get("status", "active") != "active":
+            continue
+        role = "static" if m["static"] else "object"
+        origin = f", from {m['parent']} at frame {m['created_frame']}" if m["parent"] else ""
+        print(
+            f"map {m['id']} ({role}{origin}): {m['keyframes']} keyframes, "
+            f"{m['point_landmarks']} point and {m['plane_landmarks']} plane landmarks"
         )
     for e in s.get("evaluation", []):
         r, a = e["rpe_consecutive"], e["ate_aligned"]

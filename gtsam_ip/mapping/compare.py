@@ -1,5 +1,8 @@
 """Compare two maps within tolerances: the graph regression check of the fixtures.
 
+Keyframes, factor counts, which keys each factor joins (kind, keyframe, landmark), the
+variables, then poses and landmarks within the tolerances.
+
 :func:`compare_maps` lists every difference in words (empty when the maps agree),
 so that the fixture test can fail with a readable message and
 ``tools/regen_fixtures.py`` can say what a regeneration changed.
@@ -7,6 +10,7 @@ so that the fixture test can fail with a readable message and
 
 from __future__ import annotations
 
+from collections import Counter
 from dataclasses import dataclass
 
 import gtsam
@@ -52,6 +56,15 @@ def compare_maps(
     counts_e, counts_a = expected.factor_counts(), actual.factor_counts()
     if counts_e != counts_a:
         diffs.append(f"factor counts {counts_a}, expected {counts_e}")
+    joins_e = Counter((r.kind, r.keyframe, r.landmark) for r in expected.factors)
+    joins_a = Counter((r.kind, r.keyframe, r.landmark) for r in actual.factors)
+    if joins_e != joins_a:
+        missing, extra = joins_e - joins_a, joins_a - joins_e
+        diffs.append(
+            f"factors join other keys: {sum(missing.values())} expected (kind, keyframe, "
+            f"landmark) joins missing, e.g. {sorted(missing)[:3]}, {sum(extra.values())} "
+            f"extra, e.g. {sorted(extra)[:3]}"
+        )
     keys_e, keys_a = _keys_by_kind(expected.values), _keys_by_kind(actual.values)
     for letter in sorted(set(keys_e) | set(keys_a)):
         missing = keys_e.get(letter, set()) - keys_a.get(letter, set())

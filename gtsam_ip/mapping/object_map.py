@@ -157,12 +157,15 @@ class ObjectMap:
         meas: FrameMeasurements,
         segment_ids: Iterable[int] | None = None,
         exclude_points: Iterable[int] | None = None,
+        clouds: dict[int, tuple[np.ndarray, np.ndarray]] | None = None,
     ) -> None:
         """Make ``meas`` the first keyframe: X(0) = identity (prior), all its landmarks new.
 
         Only the measurements of ``segment_ids`` are used (None: every non-ignored segment),
         minus the point measurements listed in ``exclude_points`` (indices into
-        ``meas.points``, e.g. points of a segment that belong to another map).
+        ``meas.points``, e.g. points of a segment that belong to another map). ``clouds``
+        replaces the segments' model clouds (``meas.segment_clouds``), e.g. with the part of
+        a segment that belongs to this map.
         """
         if self.keyframes:
             raise RuntimeError(f"map {self.id}: already initialised")
@@ -170,7 +173,9 @@ class ObjectMap:
         planes = self._plane_measurements(meas, allowed)
         k = self._new_keyframe_variable(np.eye(4))
         self._add_pose_prior(k, np.eye(4), self.config.first_pose_prior_sigma, "gauge")
-        self._add_measurements(meas, k, np.eye(4), allowed, planes, {}, {}, _as_set(exclude_points))
+        self._add_measurements(
+            meas, k, np.eye(4), allowed, planes, {}, {}, _as_set(exclude_points), clouds
+        )
         log.debug("map %s: initialised from frame %d", self.id, meas.frame_index)
 
     def is_new_keyframe(self, T_map_cam: np.ndarray) -> bool:  # noqa: N803
@@ -183,13 +188,14 @@ class ObjectMap:
         registration: RegistrationResult,
         segment_ids: Iterable[int] | None = None,
         exclude_points: Iterable[int] | None = None,
+        clouds: dict[int, tuple[np.ndarray, np.ndarray]] | None = None,
     ) -> int:
         """Add ``meas`` as a keyframe posed at ``registration.T_map_cam``; returns its number.
 
         Inliers (of ``segment_ids``, minus the point measurements in ``exclude_points``)
         observe their landmarks, the other measurements of those segments become new
         landmarks; plane inliers pass the plane gate first. Inliers naming landmarks this
-        map does not hold are an error.
+        map does not hold are an error. ``clouds`` as in :meth:`initialize`.
         """
         if not self.keyframes:
             raise RuntimeError(f"map {self.id}: add_keyframe before initialize")
@@ -220,6 +226,7 @@ class ObjectMap:
             point_inliers,
             plane_inliers,
             _as_set(exclude_points),
+            clouds,
         )
         if reobserved < self.config.min_reobservations:
             # Too few links to the map: keep the pose and its new landmarks determined.
@@ -256,6 +263,13 @@ class ObjectMap:
             int(frame_index), int(timestamp_ns), kf_number, T_kf_cam
         )
 
+    def forget_frames(self, frame_indices: Iterable[int]) -> None:
+        """Drop the trajectory records of these frames (keyframes' own frames are kept)."""
+        keep = {kf.frame_index for kf in self.keyframes}
+        for i in frame_indices:
+            if int(i) not in keep:
+                self._trajectory.pop(int(i), None)
+
     # ------------------------------------------------------------------ optimisation
     def optimize(self) -> dict:
         """Optimise the graph (batch LM or ISAM2 per config); returns diagnostics.
@@ -264,16 +278,24 @@ class ObjectMap:
         """
         t0 = time.perf_counter()
         error_before = self._graph.error(self._values)
-        if self.config.optimizer == "lm":
-            params = gtsam.LevenbergMarquardtParams()
-            params.setMaxIterations(self.config.lm_max_iterations)
-            params.setRelativeErrorTol(self.config.lm_relative_error_tol)
-            params.setAbsoluteErrorTol(self.config.lm_absolute_error_tol)
-            optimizer = gtsam.LevenbergMarquardtOptimizer(self._graph, self._values, params)
-            self._values = optimizer.optimize()
-            iterations = int(optimizer.iterations())
-        else:
-            iterations = self._isam2_update()
+        try:
+            iterations = self._solve()
+        except RuntimeError as exc:
+            if "ndeterminate" not in str(exc):
+                raise
+            # Should not happen (keyframes with too few observations get priors); if a
+            # degenerate configuration slips through, hold every keyframe where it is
+            # rather than fail the run.
+            log.warning("map %s: indeterminate system; every keyframe gets a weak prior", self.id)
+            self._stats["indeterminate_recoveries"] += 1
+            for kf in self.keyframes:
+                self._add_pose_prior(
+                    kf.number, self._pose(kf.number), self.config.weak_pose_prior_sigma, "weak"
+                )
+            self._isam = None
+            self._pending_graph = gtsam.NonlinearFactorGraph(self._graph)
+            self._pending_values = gtsam.Values(self._values)
+            iterations = self._solve()
         self._invalidate()
         error_after = self._graph.error(self._values)
         return {
@@ -285,6 +307,17 @@ class ObjectMap:
             "factors": int(self._graph.size()),
             "variables": int(self._values.size()),
         }
+
+    def _solve(self) -> int:
+        if self.config.optimizer == "lm":
+            params = gtsam.LevenbergMarquardtParams()
+            params.setMaxIterations(self.config.lm_max_iterations)
+            params.setRelativeErrorTol(self.config.lm_relative_error_tol)
+            params.setAbsoluteErrorTol(self.config.lm_absolute_error_tol)
+            optimizer = gtsam.LevenbergMarquardtOptimizer(self._graph, self._values, params)
+            self._values = optimizer.optimize()
+            return int(optimizer.iterations())
+        return self._isam2_update()
 
     def _isam2_update(self) -> int:
         if self._isam is None:
@@ -369,7 +402,7 @@ class ObjectMap:
     @property
     def stats(self) -> dict[str, int]:
         """Counters: rejected_plane_observations, duplicate_inliers, skipped_depth_points,
-        weak_pose_priors."""
+        weak_pose_priors, indeterminate_recoveries."""
         return dict(self._stats)
 
     def factor_counts(self) -> dict[str, int]:
@@ -653,6 +686,7 @@ class ObjectMap:
         point_inliers: dict[int, int],
         plane_inliers: dict[int, int],
         exclude_points: set[int],
+        clouds: dict[int, tuple[np.ndarray, np.ndarray]] | None,
     ) -> int:
         """Add keyframe k's factors and new landmarks; returns the landmarks re-observed."""
         cfg = self.config
@@ -747,18 +781,21 @@ class ObjectMap:
             self._plane_points[j].append((k, self._subsample_plane_points(pm.points_cam)))
             seg_planes[int(pm.segment)].append(j)
 
-        self.keyframes.append(self._keyframe_record(meas, k, allowed, seg_points, seg_planes))
+        self.keyframes.append(
+            self._keyframe_record(meas, k, allowed, seg_points, seg_planes, clouds)
+        )
         self._trajectory[int(meas.frame_index)] = TrajectoryRecord(
             int(meas.frame_index), int(meas.timestamp_ns), k, np.eye(4)
         )
         self._invalidate()
         return reobserved
 
-    def _keyframe_record(self, meas, k, allowed, seg_points, seg_planes) -> Keyframe:
+    def _keyframe_record(self, meas, k, allowed, seg_points, seg_planes, given) -> Keyframe:
+        source = meas.segment_clouds if given is None else given
         clouds = {}
         for s in sorted(allowed):
-            if s in meas.segment_clouds:
-                p_cam, rgb = meas.segment_clouds[s]
+            if s in source:
+                p_cam, rgb = source[s]
                 clouds[s] = (np.array(p_cam, dtype=float), np.array(rgb, dtype=np.uint8))
         rgb = depth = None
         if self.config.keep_keyframe_images and meas.frame is not None:

@@ -112,13 +112,41 @@ def register_segment(
     The inlier set I holds only that segment's measurements; J and the per-segment
     counts still cover the whole frame. Raises InputError for an unknown segment id.
     """
-    if segment_id not in {s.id for s in meas.segments}:
+    return register_segments(
+        meas,
+        view,
+        [segment_id],
+        config,
+        seed=seed,
+        matches=matches,
+        T_map_cam_guess=T_map_cam_guess,
+    )
+
+
+def register_segments(
+    meas: FrameMeasurements,
+    view: LandmarkView,
+    segment_ids: list[int] | tuple[int, ...] | set[int],
+    config: RegistrationConfig = DEFAULT_CONFIG,
+    *,
+    seed: int = 0,
+    matches: PointMatches | None = None,
+    T_map_cam_guess: np.ndarray | None = None,
+) -> RegistrationResult:
+    """:func:`register_segment` on the union of several segments (one rigid motion)."""
+    wanted = sorted({int(s) for s in segment_ids})
+    known = {s.id for s in meas.segments}
+    unknown = [s for s in wanted if s not in known]
+    if not wanted:
+        raise InputError(None, f"frame {meas.frame_index}: no segment given")
+    if unknown:
         raise InputError(
             None,
-            f"frame {meas.frame_index}: no segment with id {segment_id} "
-            f"(segments: {[s.id for s in meas.segments]})",
+            f"frame {meas.frame_index}: no segment with id "
+            f"{', '.join(map(str, unknown))} (segments: {sorted(known)})",
         )
-    planes = [i for i, pl in enumerate(meas.planes) if pl.segment == segment_id]
+    planes = [i for i, pl in enumerate(meas.planes) if pl.segment in wanted]
+    scope = f"segment {wanted[0]}" if len(wanted) == 1 else f"segments {wanted}"
     return _register(
         meas,
         view,
@@ -126,9 +154,9 @@ def register_segment(
         seed,
         T_map_cam_guess,
         matches,
-        lambda seg: seg == segment_id,
+        lambda seg: np.isin(seg, wanted),
         planes,
-        f"segment {segment_id}",
+        scope,
     )
 
 

@@ -1,0 +1,93 @@
+"""Segment classification (method.md, Algorithm 1, eqs. 2-4).
+
+For frame i and each map k every non-ignored segment falls in exactly one of three sets:
+
+- registered S_r^k: it followed the map's dominant motion, ``|S ∩ I| / D > delta_r`` with
+  D the configured denominator (``|S ∩ J|`` by default, the paper's ``|S|`` as an option)
+  and at least ``min_registered_inliers`` inliers; a plane segment is registered when its
+  plane is an inlier of a plane landmark of the map and its points, if any matched, pass
+  the ratio (method.md decision 2);
+- matched S_m^k: otherwise, when ``|S ∩ J| > alpha_m``: the map's descriptors were seen
+  again but did not follow its motion;
+- unmatched S_u^k: the rest.
+
+A map whose registration failed has no registered segments (its matched set is still
+computed: J does not depend on the pose).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from gtsam_ip.frontend.measurements import FrameMeasurements
+from gtsam_ip.management.config import ManagementConfig
+from gtsam_ip.registration.types import RegistrationResult, SegmentCounts
+
+REGISTERED, MATCHED, UNMATCHED = "registered", "matched", "unmatched"
+
+
+@dataclass
+class SegmentClasses:
+    """The three-way partition of a frame's active segments for one map."""
+
+    map_id: str
+    registered: set[int] = field(default_factory=set)
+    matched: set[int] = field(default_factory=set)
+    unmatched: set[int] = field(default_factory=set)
+
+    def of(self, segment_id: int) -> str | None:
+        """The class of a segment, None for a segment that was not classified (ignored)."""
+        for name, ids in ((REGISTERED, self.registered), (MATCHED, self.matched)):
+            if segment_id in ids:
+                return name
+        return UNMATCHED if segment_id in self.unmatched else None
+
+    def to_dict(self) -> dict[str, list[int]]:
+        return {
+            REGISTERED: sorted(self.registered),
+            MATCHED: sorted(self.matched),
+            UNMATCHED: sorted(self.unmatched),
+        }
+
+
+def classify_segment(counts: SegmentCounts, is_plane: bool, config: ManagementConfig) -> str:
+    """The class of one segment from its tallies against one map (module docstring)."""
+    denominator = (
+        counts.num_matched if config.registered_denominator == "matched" else counts.num_points
+    )
+    ratio = counts.num_inliers / denominator if denominator else 0.0
+    points_follow = ratio > config.registered_ratio
+    if is_plane:
+        # A plane segment follows the map when its plane is an inlier; its points, if any
+        # could be registered, must agree.
+        if counts.plane_inlier and (denominator == 0 or points_follow):
+            return REGISTERED
+    elif points_follow and counts.num_inliers >= config.min_registered_inliers:
+        return REGISTERED
+    if counts.num_matched > config.matched_threshold:
+        return MATCHED
+    return UNMATCHED
+
+
+def classify_frame(
+    meas: FrameMeasurements,
+    map_id: str,
+    registration: RegistrationResult,
+    config: ManagementConfig,
+) -> SegmentClasses:
+    """Algorithm 1 for one map: the partition of ``meas``'s non-ignored segments."""
+    out = SegmentClasses(map_id)
+    for s in meas.segments:
+        if s.ignored:
+            continue
+        counts = registration.per_segment.get(s.id)
+        if counts is None:
+            out.unmatched.add(s.id)
+            continue
+        if not registration.success:
+            # No pose, no inliers: matched or unmatched only.
+            counts = SegmentCounts(counts.num_points, 0, counts.num_matched, False)
+        {REGISTERED: out.registered, MATCHED: out.matched, UNMATCHED: out.unmatched}[
+            classify_segment(counts, s.kind == "plane", config)
+        ].add(s.id)
+    return out

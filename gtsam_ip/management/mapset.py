@@ -1,0 +1,179 @@
+"""The set of map hypotheses and each map's tracking state.
+
+One :class:`MapSet` per run holds every map it made (active ones and those ended by a
+split), the landmark id allocator they share (ids unique across maps), the map id counter
+(ids never reused: ``m0``, ``m1``, ...) and, per map, the tracking state the frame loop needs:
+the last registered pose, when the map was made and ended, its children, and the inliers
+of its non-keyframe frames for the final refinement.
+
+Matching runs once per frame against every active map's landmarks in one descriptor index
+(:meth:`MapSet.match`): Lowe's ratio test over the landmarks of all maps, a match counting
+for the map that owns the best landmark. A per-map ratio test would let a small map (a
+single object) accept many false matches that a larger landmark set rejects; one index also
+keeps the cost of matching flat in the number of maps.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from gtsam_ip.errors import InputError
+from gtsam_ip.frontend.measurements import FrameMeasurements
+from gtsam_ip.management.refine import FrameInliers
+from gtsam_ip.mapping.ids import LandmarkIds
+from gtsam_ip.mapping.object_map import ObjectMap
+from gtsam_ip.registration.config import RegistrationConfig
+from gtsam_ip.registration.matching import PointMatches, match_descriptors
+from gtsam_ip.registration.register import register_frame
+from gtsam_ip.registration.types import LandmarkView, RegistrationResult
+
+
+@dataclass
+class MapTrack:
+    """One map and its tracking state."""
+
+    map: ObjectMap
+    created_frame: int
+    #: T_map_cam of the latest frame registered to the map (the next registration's guess).
+    T_map_cam_last: np.ndarray | None = None  # noqa: N815
+    ended_frame: int | None = None  # the frame that split it, None while active
+    children: list[str] = field(default_factory=list)
+    #: frame index -> (timestamp_ns, inliers) of the non-keyframe frames registered to it.
+    inliers: dict[int, tuple[int, FrameInliers]] = field(default_factory=dict)
+
+    @property
+    def id(self) -> str:
+        return self.map.id
+
+    @property
+    def active(self) -> bool:
+        return self.ended_frame is None
+
+
+@dataclass
+class FrameRegistration:
+    """One map's registration of the current frame and the matches it used."""
+
+    result: RegistrationResult
+    matches: PointMatches  # rows into the map's LandmarkView
+
+
+class MapSet:
+    """Every map of a run (module docstring)."""
+
+    def __init__(self) -> None:
+        self.ids = LandmarkIds()
+        self._tracks: dict[str, MapTrack] = {}
+        self._next_map = 0
+        self._combined: _CombinedIndex | None = None
+
+    # ------------------------------------------------------------------ maps
+    def new_map_id(self) -> str:
+        """A map id never handed out before in this run."""
+        map_id = f"m{self._next_map}"
+        self._next_map += 1
+        return map_id
+
+    def add(self, m: ObjectMap, frame_index: int, T_map_cam: np.ndarray | None) -> MapTrack:  # noqa: N803
+        """Register a new map (its id must come from :meth:`new_map_id`)."""
+        if m.id in self._tracks:
+            raise ValueError(f"map id {m.id} is already taken")
+        if m.ids is not self.ids:
+            raise ValueError(f"map {m.id} does not share the map set's landmark ids")
+        track = MapTrack(m, frame_index, None if T_map_cam is None else np.array(T_map_cam))
+        self._tracks[m.id] = track
+        return track
+
+    def end(self, map_id: str, frame_index: int, children: list[str]) -> None:
+        """Mark a map ended by a split at ``frame_index`` into ``children``."""
+        track = self._tracks[map_id]
+        track.ended_frame = int(frame_index)
+        track.children = list(children)
+
+    def __getitem__(self, map_id: str) -> MapTrack:
+        return self._tracks[map_id]
+
+    def __len__(self) -> int:
+        return len(self._tracks)
+
+    def tracks(self) -> list[MapTrack]:
+        """Every map's track, in the order the maps were made."""
+        return list(self._tracks.values())
+
+    def active(self) -> list[MapTrack]:
+        return [t for t in self._tracks.values() if t.active]
+
+    def static(self) -> MapTrack | None:
+        """The active static map, if any."""
+        return next((t for t in self.active() if t.map.static), None)
+
+    # ------------------------------------------------------------------ matching
+    def match(self, meas: FrameMeasurements, config: RegistrationConfig) -> dict[str, PointMatches]:
+        """Ratio-test matches of the frame's points to every active map (one index).
+
+        Returns map id -> matches with landmark rows into that map's ``landmarks()`` view;
+        a measurement is matched to at most one map.
+        """
+        tracks = self.active()
+        views = [t.map.landmarks() for t in tracks]
+        index = self._combined
+        if index is None or not index.built_from(views):
+            index = self._combined = _CombinedIndex(views)
+        desc = meas.points.descriptors
+        if len(desc) and index.descriptors.size and desc.shape[1] != index.descriptors.shape[1]:
+            raise InputError(
+                None,
+                f"frame {meas.frame_index}: descriptors of length {desc.shape[1]} cannot match "
+                f"the maps' {index.descriptors.shape[1]}",
+            )
+        allm = match_descriptors(desc, index.descriptors, index.owner, config, index.cache)
+        out = {}
+        for t, lo, hi in zip(tracks, index.offsets[:-1], index.offsets[1:], strict=True):
+            keep = (allm.landmark_row >= lo) & (allm.landmark_row < hi)
+            sub = allm.subset(keep)
+            out[t.id] = PointMatches(sub.meas_idx, sub.landmark_row - lo, sub.distance)
+        return out
+
+    def register(
+        self, meas: FrameMeasurements, config: RegistrationConfig, seed: int
+    ) -> dict[str, FrameRegistration]:
+        """Frame-based registration of ``meas`` to every active map (one matching pass)."""
+        matches = self.match(meas, config)
+        out = {}
+        for t in self.active():
+            result = register_frame(
+                meas,
+                t.map.landmarks(),
+                config,
+                seed=seed,
+                T_map_cam_guess=t.T_map_cam_last,
+                matches=matches[t.id],
+            )
+            out[t.id] = FrameRegistration(result, matches[t.id])
+        return out
+
+
+class _CombinedIndex:
+    """Every active map's descriptors stacked, owners as rows of the stacked landmarks."""
+
+    def __init__(self, views: list[LandmarkView]):
+        self.views = list(views)
+        counts = [len(v.point_ids) for v in views]
+        self.offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+        if views and any(len(v.descriptors) for v in views):
+            self.descriptors = np.vstack([v.descriptors for v in views]).astype(np.float32)
+            self.owner = np.concatenate(
+                [v.descriptor_owner + off for v, off in zip(views, self.offsets[:-1], strict=True)]
+            ).astype(np.int64)
+        else:
+            self.descriptors = np.zeros((0, 128), np.float32)
+            self.owner = np.zeros(0, np.int64)
+        # The matcher's kd-tree index over ``descriptors``, built at the first query.
+        self.cache: dict = {}
+
+    def built_from(self, views: list[LandmarkView]) -> bool:
+        return len(views) == len(self.views) and all(
+            a is b for a, b in zip(views, self.views, strict=True)
+        )
