@@ -1,23 +1,31 @@
 #!/usr/bin/env bash
-# The main job of the README: set-up, then
-#   1. record a shipped push scene of the simulated tabletop and print what was recorded;
-#   2. record the moving-camera scene and run the single-map SLAM on it, evaluated against
-#      the recording's ground truth.
-# Outputs go to out/demo/ (the SLAM results in out/demo/run_moving_camera/).
+# The main job of the README: set-up, then the paper's result on a simulated tabletop:
+#   1. record the row_of_four push scene (four textured objects touching in a row, four
+#      pushes, one per object, with exact ground truth);
+#   2. run the per-object maps over it: one map of the whole scene that splits as the pushes
+#      show which parts move together;
+#   3. evaluate the maps against the ground truth and print the discovery table.
+# Outputs go to out/demo/.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 bash tools/setup.sh
 export OPENBLAS_NUM_THREADS=1
 gtsam_ip=.venv/bin/gtsam-ip
-mkdir -p out/demo
-echo "== record four_objects (textured objects in contact, scripted pushes)"
-$gtsam_ip record four_objects --out out/demo/four_objects.mcap --overwrite
+scene=row_of_four
+out=out/demo
+mkdir -p "$out"
+echo "== record $scene (four objects touching in a row; a push moves each one out)"
+$gtsam_ip record "$scene" --out "$out/$scene.mcap" --overwrite
 echo
-echo "== record moving_camera (static scene, moving camera, 100 frames)"
-$gtsam_ip record moving_camera --out out/demo/moving_camera.mcap --overwrite
+echo "== run the maps: one map of the scene, split by what the pushes move"
+$gtsam_ip run "$out/$scene.mcap" --out "$out/run_$scene" --overwrite
 echo
-echo "== run SLAM on it"
-$gtsam_ip run out/demo/moving_camera.mcap --out out/demo/run_moving_camera --overwrite
+echo "== evaluate against the ground truth"
+$gtsam_ip evaluate "$out/run_$scene" "$out/$scene.mcap" --out "$out/eval_$scene" --overwrite
 echo
-echo "camera path and error plot: out/demo/run_moving_camera/maps/m0/evaluation.png"
-echo "model (PLY): out/demo/run_moving_camera/maps/m0/model.ply"
+echo "pictures:"
+echo "  what the maps found, beside the first frame's segmentation alone: $out/eval_$scene/discovery.png"
+echo "  the final maps' models in the first frame's view: $out/run_$scene/pictures/models_first_view.png"
+echo "  the map tree over frames: $out/run_$scene/pictures/map_tree.png"
+echo "  each split, segments coloured by class: $out/run_$scene/pictures/split_f*.png"
+echo "report: $out/eval_$scene/report.md; events: $out/run_$scene/events.jsonl"

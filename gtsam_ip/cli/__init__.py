@@ -18,6 +18,7 @@ SUBCOMMANDS = {
     "convert": "gtsam_ip.cli.convert_cmd",
     "record": "gtsam_ip.cli.record_cmd",
     "run": "gtsam_ip.cli.run_cmd",
+    "evaluate": "gtsam_ip.cli.evaluate_cmd",
     "config": "gtsam_ip.cli.config_cmd",
 }
 
