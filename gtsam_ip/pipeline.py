@@ -333,6 +333,9 @@ class Pipeline:
         classes: dict[str, SegmentClasses],
     ) -> list[SplitChild]:
         parent = track.map
+        # The parent registered this frame (its dominant side's pose): recorded, so that its
+        # trajectory meets its children's at the split frame.
+        parent.record_frame(meas.frame_index, meas.timestamp_ns, plan.dominant.T_map_cam)
         halves = {gi: segs for (k, gi), segs in novel.items() if k == parent.id}
         children = execute_split(
             plan,

@@ -162,27 +162,34 @@ class RunResult:
                 stages.setdefault(k, []).append(v)
         return {k: round(float(np.median(v)), 3) for k, v in sorted(stages.items())}
 
-    def T_cam0_map(self, m: ObjectMap) -> np.ndarray | None:  # noqa: N802
-        """The pose of map ``m`` in the camera frame of the run's first registered frame of
-        the static line (the first frame's view), or None when it cannot be related.
-
-        A map holding the first frame gives it directly; a map born later is related through
-        a static map that holds both frames (the camera is related to the static scene).
-        """
-        traj = {i: T for i, _, T in m.trajectory()}
-        if not traj:
-            return None
-        first = min(r.frame_index for r in self.reports if r.registered) if self.reports else 0
-        if first in traj:
-            return inv_T(traj[first])
-        f = min(traj)
-        for s in self.maps:
-            if not s.static:
+    def camera_poses(self) -> dict[int, np.ndarray]:
+        """Frame -> ``T_cam0_cam``: each frame's camera in the camera frame of the run's first
+        frame, chained through the static maps (each relates the frames it registered; a
+        split map registered its split frame, where its children start)."""
+        known: dict[int, np.ndarray] = {}
+        static = [{i: T for i, _, T in m.trajectory()} for m in self.maps if m.static]
+        if not static or not static[0]:
+            return known
+        first = static[0]
+        f0 = min(first)
+        known = {i: inv_T(first[f0]) @ T for i, T in first.items()}
+        for traj in static[1:]:
+            shared = sorted(set(traj) & set(known))
+            if not shared:
                 continue
-            st = {i: T for i, _, T in s.trajectory()}
-            if first in st and f in st:
-                T_cam0_camf = inv_T(st[first]) @ st[f]  # noqa: N806
-                return T_cam0_camf @ inv_T(traj[f])
+            j = shared[0]
+            base = known[j] @ inv_T(traj[j])
+            for i, T in traj.items():  # noqa: N806
+                known.setdefault(i, base @ T)
+        return known
+
+    def T_cam0_map(self, m: ObjectMap) -> np.ndarray | None:  # noqa: N802
+        """The pose of map ``m`` in the camera frame of the run's first frame (the first
+        frame's view), or None when no static map relates its frames to that camera."""
+        cams = self.camera_poses()
+        for i, _, T in m.trajectory():  # noqa: N806
+            if i in cams:
+                return cams[i] @ inv_T(T)
         return None
 
     def summary(self, evaluation: list[MapEvaluation] | None = None) -> dict[str, Any]:

@@ -79,6 +79,14 @@ def test_every_frame_registers_to_one_map(full_run, frames):
     assert full_run.timestamps_ns == {f.index: f.timestamp_ns for f in frames}
 
 
+def test_a_static_scene_seen_by_a_moving_camera_never_splits(full_run):
+    s = full_run.summary()
+    assert s["map_tree"] == {"roots": ["m0"], "final": ["m0"], "static": "m0", "splits": 0}
+    kinds = {e["event"] for e in full_run.events}
+    assert kinds <= {"map_created", "keyframe_added"}, kinds
+    assert all(not mr.at_risk and mr.registered for r in full_run.reports for mr in r.maps.values())
+
+
 def test_relative_pose_error_meets_the_targets(full_run, frames):
     rpe = relative_pose_error(poses(full_run), ground_truth(frames))
     s = rpe.summary()
