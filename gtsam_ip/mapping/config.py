@@ -25,6 +25,15 @@ class MapConfig(ConfigSection):
         0.087, 0.0, 3.1416, doc="... or beyond this rotation (rad) from the latest keyframe"
     )
 
+    keyframe_reference: str = bounded(
+        "nearest",
+        choices=("nearest", "latest"),
+        doc="The keyframes a frame is compared with: 'latest' (the paper: a keyframe when the "
+        "pose differs from the latest keyframe by the thresholds) or 'nearest' (... from every "
+        "keyframe: a frame near any keyframe adds nothing, so a bounded scene seen again and "
+        "again keeps a bounded graph; docs/benchmarks.md, long runs).",
+    )
+
     # Point noise: pixel noise on (u, v) and the depth model sigma_z(z) = a + b (z - z0)^2.
     pixel_sigma_px: float = bounded(1.0, 1e-3, 100.0, doc="keypoint location sigma (px)")
     depth_sigma_a_m: float = bounded(0.0012, 1e-6, 1.0, doc="depth sigma at z0 (m)")

@@ -1,7 +1,10 @@
 """Keyframes of a map: the policy that decides them and the record each one keeps.
 
 method.md: a frame registered to a map becomes a keyframe when its registered pose differs
-from the map's latest keyframe by more than 5 cm or 0.087 rad.
+from the map's latest keyframe by more than 5 cm or 0.087 rad. ``MapConfig.keyframe_reference``
+chooses the keyframes compared: the latest (the paper) or all of them (a frame near ANY
+keyframe adds nothing: a bounded scene seen again and again keeps a bounded number of
+keyframes, so memory and cost per keyframe stay flat on long runs).
 """
 
 from __future__ import annotations
@@ -29,6 +32,11 @@ class KeyframePolicy:
             return True
         dt, dr = pose_delta(T_map_latest, T_map_cam)
         return dt > self.translation_m or dr > self.rotation_rad
+
+    def is_new_among(self, T_map_kfs: list[np.ndarray], T_map_cam: np.ndarray) -> bool:  # noqa: N803
+        """True when ``T_map_cam`` is beyond a threshold from EVERY pose of ``T_map_kfs`` (no
+        keyframe already sees the scene from there; an empty list: True)."""
+        return all(self.is_new_keyframe(T, T_map_cam) for T in T_map_kfs)
 
 
 @dataclass

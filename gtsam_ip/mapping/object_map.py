@@ -179,8 +179,12 @@ class ObjectMap:
         log.debug("map %s: initialised from frame %d", self.id, meas.frame_index)
 
     def is_new_keyframe(self, T_map_cam: np.ndarray) -> bool:  # noqa: N803
-        """True when ``T_map_cam`` is beyond the keyframe thresholds from the latest keyframe."""
-        return self._policy.is_new_keyframe(self.latest_keyframe_pose(), np.asarray(T_map_cam))
+        """True when ``T_map_cam`` is beyond the keyframe thresholds from the latest keyframe
+        (``keyframe_reference: latest``) or from every keyframe (``nearest``)."""
+        T = np.asarray(T_map_cam)  # noqa: N806
+        if self.config.keyframe_reference == "latest" or not self.keyframes:
+            return self._policy.is_new_keyframe(self.latest_keyframe_pose(), T)
+        return self._policy.is_new_among(list(self.keyframe_poses().values()), T)
 
     def add_keyframe(
         self,

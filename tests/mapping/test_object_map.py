@@ -226,7 +226,7 @@ def normal_form(plane):
         (make_T(rot(np.array([1.0, 1.0, 0]) / np.sqrt(2) * 0.089)), True),
     ],
 )
-def test_keyframe_policy_against_latest_keyframe(offset, expected):
+def test_keyframe_policy_against_the_keyframes(offset, expected):
     scene = SyntheticScene(2, num_points=60)
     truth = trajectory(2)
     m = ObjectMap("m0")
@@ -234,9 +234,17 @@ def test_keyframe_policy_against_latest_keyframe(offset, expected):
     m.initialize(meas)
     meas, vis = scene.measure(truth[1], 1, noise=False)
     m.add_keyframe(meas, scene.registration(m, meas, vis, truth[1]))
-    # Relative to the latest keyframe (truth[1]), not the first one.
+    # Relative to the latest keyframe (truth[1]) ...
     assert m.is_new_keyframe(truth[1] @ offset) is expected
-    assert m.is_new_keyframe(truth[0]) is True
+    # ... and to every other one: back at the first keyframe's pose adds nothing (the
+    # default 'nearest'), while the paper's 'latest' takes it as new.
+    assert m.is_new_keyframe(truth[0]) is False
+    assert m.is_new_keyframe(truth[0] @ make_T(t=[-0.051, 0, 0])) is True  # away from both
+    paper = ObjectMap("m1", MapConfig(keyframe_reference="latest"))
+    paper.initialize(scene.measure(truth[0], 0, noise=False)[0])
+    paper.add_keyframe(meas, scene.registration(paper, meas, vis, truth[1]))
+    assert paper.is_new_keyframe(truth[1] @ offset) is expected
+    assert paper.is_new_keyframe(truth[0]) is True
 
 
 def test_landmark_growth_and_association():
