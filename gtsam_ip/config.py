@@ -75,25 +75,29 @@ class ConfigSection:
     ) -> S:
         """The section from a mapping; errors name ``where`` (e.g. the file) and the key.
 
-        ``_file`` and ``_path`` carry the file and the key path into nested sections.
+        Every error reads ``FILE: KEY.PATH: problem`` (``FILE: problem`` at the top level),
+        or ``FILE: KEY.PATH = VALUE problem`` for a value out of range, e.g.
+        ``run.yaml: mapping: unknown key(s) ['optimiser']``. ``_file`` and ``_path``
+        carry the file and the key path into nested sections.
         """
         data = dict(data or {})
-        where = where or cls.__name__
-        file = where if _file is None else _file
+        file = (where or cls.__name__) if _file is None else _file
         hints = typing.get_type_hints(cls)
         known = {f.name: f for f in dataclasses.fields(cls)}
         unknown = sorted(set(data) - set(known))
         if unknown:
-            raise ConfigError(f"{where}: unknown key(s) {unknown} (known: {sorted(known)})")
+            raise ConfigError(
+                f"{_located(file, _path)}unknown key(s) {unknown} (known: {sorted(known)})"
+            )
         kwargs = {}
         for key, value in data.items():
-            kwargs[key] = _coerce(value, hints[key], f"{where}.{key}", file, f"{_path}{key}.")
+            kwargs[key] = _coerce(value, hints[key], file, f"{_path}{key}")
         try:
             return cls(**kwargs)
         except FieldValueError as exc:
             raise ConfigError(f"{file}: {_path}{exc.key} {exc.detail}") from None
         except TypeError as exc:  # wrong arity etc.
-            raise ConfigError(f"{where}: {exc}") from None
+            raise ConfigError(f"{_located(file, _path)}{exc}") from None
 
     def to_dict(self) -> dict[str, Any]:
         out = {}
@@ -105,18 +109,26 @@ class ConfigSection:
         return out
 
 
-def _coerce(value: Any, hint: Any, where: str, file: str, path: str) -> Any:
+def _located(file: str, path: str) -> str:
+    """The ``FILE: KEY.PATH: `` prefix of an error (``FILE: `` at the top level)."""
+    path = path.rstrip(".")
+    return f"{file}: {path}: " if path else f"{file}: "
+
+
+def _coerce(value: Any, hint: Any, file: str, key_path: str) -> Any:
+    """``value`` checked against ``hint``; errors name the file and the dotted key path."""
+    where = f"{file}: {key_path}"
     origin = typing.get_origin(hint)
     if isinstance(hint, type) and issubclass(hint, ConfigSection):
         if not isinstance(value, dict):
             raise ConfigError(f"{where}: expected a mapping, got {type(value).__name__}")
-        return hint.from_dict(value, where, _file=file, _path=path)
+        return hint.from_dict(value, file, _file=file, _path=f"{key_path}.")
     if origin in (typing.Union, types.UnionType):
         args = typing.get_args(hint)
         if value is None and type(None) in args:
             return None
         hint = next(a for a in args if a is not type(None))
-        return _coerce(value, hint, where, file, path)
+        return _coerce(value, hint, file, key_path)
     if hint is bool:
         if not isinstance(value, bool):
             raise ConfigError(f"{where}: expected true or false, got {value!r}")

@@ -53,7 +53,7 @@ from gtsam_ip.results import (
     SegmentSnapshot,
     SplitSnapshot,
 )
-from gtsam_ip.types import RGBDFrame
+from gtsam_ip.types import RGBDFrame, stamp_offset_summary
 
 log = logging.getLogger(__name__)
 
@@ -106,6 +106,7 @@ class Pipeline:
         self._first_rgb: np.ndarray | None = None
         self._intrinsics = None
         self._gt_T_world_cam: dict[int, np.ndarray] = {}
+        self._depth_offsets_ns: list[int] = []  # depth stamp minus colour stamp, per frame
 
     def process(self, frame: RGBDFrame) -> FrameReport:
         """Process one frame (the first usable one starts the static map); its report.
@@ -116,6 +117,8 @@ class Pipeline:
         t0 = time.perf_counter()
         if frame.ground_truth is not None and frame.ground_truth.T_world_cam is not None:
             self._gt_T_world_cam[frame.index] = frame.ground_truth.T_world_cam
+        if frame.depth_timestamp_ns is not None:
+            self._depth_offsets_ns.append(frame.depth_offset_ns)
         try:
             meas = self.frontend.process(frame)
         except InputError as exc:
@@ -469,6 +472,8 @@ class Pipeline:
             last_segments=self._last_segments,
             first_rgb=self._first_rgb,
             intrinsics=self._intrinsics,
+            rgb_depth_offset=stamp_offset_summary(np.array(self._depth_offsets_ns, np.int64)),
+            sequence_has_camera_ground_truth=bool(self._gt_T_world_cam),
         )
 
 

@@ -120,6 +120,12 @@ class RunResult:
     last_segments: SegmentSnapshot | None = None
     first_rgb: np.ndarray | None = None
     intrinsics: Intrinsics | None = None
+    #: The colour-depth stamp offsets of the processed frames (depth minus colour, ms:
+    #: ``gtsam_ip.types.stamp_offset_summary``), and whether the sequence carries
+    #: ground-truth camera poses at all, so that frames it misses are counted (the pipeline
+    #: knows the frames it saw; whoever opened the sequence may know more and set it).
+    rgb_depth_offset: dict[str, float | int] | None = None
+    sequence_has_camera_ground_truth: bool = False
 
     @property
     def maps(self) -> list[ObjectMap]:
@@ -234,6 +240,19 @@ class RunResult:
             "events": _count_events(self.events),
             "timing_ms": self.timing_summary(),
             "evaluation": [e.summary() for e in evaluation],
+            "rgb_depth_offset": self.rgb_depth_offset,
+            "ground_truth_coverage": self.ground_truth_coverage(),
+        }
+
+    def ground_truth_coverage(self) -> dict[str, int] | None:
+        """Processed frames with and without a ground-truth camera pose, or None when the
+        sequence has no camera ground truth."""
+        with_pose = sum(r.frame_index in self.ground_truth_T_world_cam for r in self.reports)
+        if not (with_pose or self.sequence_has_camera_ground_truth):
+            return None
+        return {
+            "frames_with_camera_pose": with_pose,
+            "frames_without_camera_pose": self.frames_processed - with_pose,
         }
 
 

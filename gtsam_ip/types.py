@@ -22,9 +22,46 @@ import numpy as np
 DEFAULT_FRAME_ID = "head_camera_rgb_optical_frame"
 
 
+#: Distortion models by their ROS ``distortion_model`` names: OpenCV's coefficient order,
+#: ``plumb_bob`` (ROS) / ``radtan`` (Kalibr) ``k1 k2 p1 p2 k3``, ``rational_polynomial``
+#: ``k1 k2 p1 p2 k3 k4 k5 k6``; the number of coefficients each takes.
+DISTORTION_MODELS = {"plumb_bob": 5, "radtan": 5, "rational_polynomial": 8}
+
+
+def distortion_coefficients(values: Any, model: str = "plumb_bob") -> tuple[float, ...] | None:
+    """Distortion coefficients in OpenCV's order, or None for no distortion.
+
+    ``values`` lists ``k1 k2 p1 p2 [k3 [k4 k5 k6]]``; a short list (Kalibr's radtan has
+    four) is completed with zeros up to the model's count. All zeros, or an empty list,
+    mean no distortion (None), so that an undistorted camera compares equal to a plain
+    pinhole. Raises ValueError on an unknown model, a wrong count or non-finite values.
+    """
+    if values is None:
+        return None
+    model = model or "plumb_bob"
+    if model not in DISTORTION_MODELS:
+        known = ", ".join(DISTORTION_MODELS)
+        raise ValueError(f"distortion model {model!r} is not supported (supported: {known})")
+    coeffs = [float(v) for v in np.asarray(values, dtype=float).reshape(-1)]
+    count = DISTORTION_MODELS[model]
+    if not coeffs or not any(coeffs):
+        return None
+    if len(coeffs) < 4 or len(coeffs) > count:
+        raise ValueError(f"{model} distortion takes 4 to {count} coefficients, got {len(coeffs)}")
+    if not all(np.isfinite(coeffs)):
+        raise ValueError(f"distortion coefficients must be finite, got {coeffs}")
+    return tuple(coeffs + [0.0] * (count - len(coeffs)))
+
+
 @dataclass(frozen=True)
 class Intrinsics:
-    """Pinhole intrinsics of an image of ``width`` x ``height`` pixels (OpenCV pixel centres)."""
+    """Intrinsics of an image of ``width`` x ``height`` pixels (OpenCV pixel centres).
+
+    ``distortion`` holds the lens distortion in OpenCV's order (``k1 k2 p1 p2 k3``, the
+    plumb_bob / radtan model, or the 8 rational_polynomial coefficients), or None for an
+    ideal pinhole (the images are rectified). Coefficients that are all zero are stored as
+    None, so a camera without distortion equals the plain pinhole and writes the same files.
+    """
 
     fx: float
     fy: float
@@ -32,13 +69,41 @@ class Intrinsics:
     cy: float
     width: int
     height: int
+    distortion: tuple[float, ...] | None = None
+
+    def __post_init__(self) -> None:
+        if self.distortion is not None:
+            n = len(self.distortion)
+            model = "rational_polynomial" if n > 5 else "plumb_bob"
+            object.__setattr__(self, "distortion", distortion_coefficients(self.distortion, model))
 
     @property
     def K(self) -> np.ndarray:  # noqa: N802 - the conventional name
         return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
 
-    def to_dict(self) -> dict[str, float | int]:
-        return {
+    @property
+    def distortion_model(self) -> str:
+        """The ROS name of the distortion model (``plumb_bob`` also when there is none)."""
+        return (
+            "rational_polynomial" if self.distortion and len(self.distortion) > 5 else "plumb_bob"
+        )
+
+    def dist_coeffs(self) -> np.ndarray:
+        """OpenCV's distortion vector: the coefficients, or 5 zeros without distortion."""
+        return np.array(self.distortion if self.distortion else (0.0,) * 5, dtype=np.float64)
+
+    def pinhole(self) -> Intrinsics:
+        """The same camera without its distortion (the model of undistorted images)."""
+        return Intrinsics(self.fx, self.fy, self.cx, self.cy, self.width, self.height)
+
+    def with_distortion(self, distortion: Any) -> Intrinsics:
+        """The same pinhole with other distortion coefficients (None or zeros: none)."""
+        return Intrinsics(self.fx, self.fy, self.cx, self.cy, self.width, self.height, distortion)
+
+    def to_dict(self) -> dict[str, Any]:
+        """fx, fy, cx, cy, width, height, and ``distortion`` (a list) only when there is some:
+        files of undistorted cameras stay as they were."""
+        d: dict[str, Any] = {
             "fx": self.fx,
             "fy": self.fy,
             "cx": self.cx,
@@ -46,9 +111,14 @@ class Intrinsics:
             "width": self.width,
             "height": self.height,
         }
+        if self.distortion is not None:
+            d["distortion"] = list(self.distortion)
+            d["distortion_model"] = self.distortion_model
+        return d
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> Intrinsics:
+        """The inverse of :meth:`to_dict`; ``distortion`` is optional."""
         return cls(
             fx=float(d["fx"]),
             fy=float(d["fy"]),
@@ -56,12 +126,29 @@ class Intrinsics:
             cy=float(d["cy"]),
             width=int(d["width"]),
             height=int(d["height"]),
+            distortion=distortion_coefficients(
+                d.get("distortion"), d.get("distortion_model") or "plumb_bob"
+            ),
         )
 
     @classmethod
-    def from_K(cls, K: np.ndarray, width: int, height: int) -> Intrinsics:  # noqa: N803
+    def from_K(  # noqa: N802
+        cls,
+        K: np.ndarray,  # noqa: N803
+        width: int,
+        height: int,
+        distortion: Any = None,
+    ) -> Intrinsics:
         K = np.asarray(K, dtype=float).reshape(3, 3)
-        return cls(float(K[0, 0]), float(K[1, 1]), float(K[0, 2]), float(K[1, 2]), width, height)
+        return cls(
+            float(K[0, 0]),
+            float(K[1, 1]),
+            float(K[0, 2]),
+            float(K[1, 2]),
+            width,
+            height,
+            distortion,
+        )
 
 
 #: The simulated Fetch head camera (api_notes: fetch_gazebo, 640x480, HFOV 1.047 rad).
@@ -88,10 +175,18 @@ class RGBDFrame:
     index: int
     frame_id: str = DEFAULT_FRAME_ID
     ground_truth: FrameGroundTruth | None = None
+    #: When the depth image was taken, if not with the colour image (``timestamp_ns``): a
+    #: real RGB-D camera takes them a few ms apart (TUM's Kinect: depth 8-14 ms later).
+    depth_timestamp_ns: int | None = None
 
     @property
     def timestamp_s(self) -> float:
         return self.timestamp_ns * 1e-9
+
+    @property
+    def depth_offset_ns(self) -> int:
+        """The depth image's stamp minus the colour image's (0 when taken together)."""
+        return 0 if self.depth_timestamp_ns is None else self.depth_timestamp_ns - self.timestamp_ns
 
     def valid_depth_fraction(self) -> float:
         return float(np.isfinite(self.depth).mean()) if self.depth.size else 0.0
@@ -156,3 +251,18 @@ class SequenceGroundTruth:
         doc = dict(doc)
         objects = [ObjectInfo.from_dict(o) for o in doc.pop("objects", [])]
         return cls(objects=objects, scene=doc)
+
+
+def stamp_offset_summary(offsets_ns: np.ndarray | None) -> dict[str, float | int] | None:
+    """Median, extremes and largest magnitude (ms) of per-frame colour-depth stamp offsets
+    (depth minus colour: positive when depth comes later); None without offsets."""
+    if offsets_ns is None or len(offsets_ns) == 0:
+        return None
+    ms = np.asarray(offsets_ns, dtype=np.float64) * 1e-6
+    return {
+        "pairs": int(ms.size),
+        "median_ms": round(float(np.median(ms)), 3),
+        "min_ms": round(float(ms.min()), 3),
+        "max_ms": round(float(ms.max()), 3),
+        "max_abs_ms": round(float(np.abs(ms).max()), 3),
+    }

@@ -68,14 +68,28 @@ def test_unknown_top_level_key_is_named_with_the_known_keys():
     assert "'seed'" in msg and "'inner'" in msg
 
 
-def test_unknown_nested_key_names_its_section():
+def test_unknown_nested_key_names_the_file_and_its_section_apart():
     msg = _error({"inner": {"gian": 2.0}})
-    assert "test.yaml.inner: unknown key(s) ['gian']" in msg
+    assert msg.startswith("test.yaml: inner: unknown key(s) ['gian']")
     assert "'gain'" in msg
 
 
 def test_a_section_must_be_a_mapping():
-    assert "test.yaml.inner: expected a mapping, got int" in _error({"inner": 3})
+    assert "test.yaml: inner: expected a mapping, got int" in _error({"inner": 3})
+
+
+def test_every_error_names_the_file_then_the_key_path():
+    """One style: FILE: KEY.PATH: problem, or FILE: KEY.PATH = VALUE problem."""
+    for data, prefix in [
+        ({"sed": 1}, "test.yaml: unknown key"),
+        ({"inner": {"gian": 1}}, "test.yaml: inner: unknown key"),
+        ({"inner": 3}, "test.yaml: inner: expected"),
+        ({"seed": "x"}, "test.yaml: seed: expected"),
+        ({"inner": {"gain": "x"}}, "test.yaml: inner.gain: expected"),
+        ({"seed": -1}, "test.yaml: seed = -1 is below"),
+        ({"inner": {"gain": -1.0}}, "test.yaml: inner.gain = -1.0 is below"),
+    ]:
+        assert _error(data).startswith(prefix), (data, _error(data))
 
 
 @pytest.mark.parametrize(
@@ -94,7 +108,7 @@ def test_a_section_must_be_a_mapping():
 )
 def test_wrong_types_name_the_key(key, value, needle):
     msg = _error({"inner": {key: value}})
-    assert f"test.yaml.inner.{key}: {needle}" in msg
+    assert f"test.yaml: inner.{key}: {needle}" in msg
 
 
 def test_an_int_is_accepted_for_a_float():
@@ -159,8 +173,8 @@ def test_load_config_defaults_and_partial_files(tmp_path):
 @pytest.mark.parametrize(
     "text, needle",
     [
-        ("frontend:\n  max_keypoints: true\n", "cfg.yaml.frontend.max_keypoints: expected an int"),
-        ("mapping:\n  optimiser: lm\n", "cfg.yaml.mapping: unknown key(s) ['optimiser']"),
+        ("frontend:\n  max_keypoints: true\n", "cfg.yaml: frontend.max_keypoints: expected an int"),
+        ("mapping:\n  optimiser: lm\n", "cfg.yaml: mapping: unknown key(s) ['optimiser']"),
         ("registration:\n  matcher: kd\n", "cfg.yaml: registration.matcher = 'kd' is not one"),
         ("registration:\n  ratio: 1.5\n", "cfg.yaml: registration.ratio = 1.5 is above its max"),
         ("registration:\n  ratio: .nan\n", "cfg.yaml: registration.ratio = nan is not a number"),
@@ -351,9 +365,12 @@ def test_config_check_accepts_a_good_file(tmp_path):
 @pytest.mark.parametrize(
     "text, needle",
     [
-        ("mapping:\n  optimiser: lm\n", "bad.yaml.mapping: unknown key(s) ['optimiser']"),
+        ("mapping:\n  optimiser: lm\n", "bad.yaml: mapping: unknown key(s) ['optimiser']"),
         ("colour: red\n", "bad.yaml: unknown key(s) ['colour']"),
-        ("frontend:\n  threaded: 1\n", "frontend.threaded: expected true or false, got 1"),
+        (
+            "frontend:\n  threaded: 1\n",
+            "bad.yaml: frontend.threaded: expected true or false, got 1",
+        ),
         ("registration:\n  ratio: 1.5\n", "bad.yaml: registration.ratio = 1.5 is above its"),
         ("mapping:\n  optimizer: gn\n", "bad.yaml: mapping.optimizer = 'gn' is not one of"),
         ("seed: [1\n", "bad.yaml: malformed YAML at line"),

@@ -44,3 +44,24 @@ def test_ate_aligns_a_rigid_offset_and_skips_missing_frames():
     assert s.translation_m.max() < 1e-9
     est[3] = est[3] @ make_T(t=[0.01, 0, 0])
     assert absolute_trajectory_error(est, gt).translation_m.max() > 0.005
+
+
+def test_the_evaluation_picture_has_legends_for_both_panels_and_names_the_start(tmp_path):
+    from gtsam_ip.eval.plots import plot_trajectory_evaluation, trajectory_evaluation_figure
+    from gtsam_ip.eval.report import evaluate_camera_trajectory
+
+    rng = np.random.default_rng(2)
+    gt = _random_traj(rng, 12)
+    est = {i: T @ make_T(t=rng.normal(0, 0.001, 3)) for i, T in gt.items() if i >= 2}
+    evaluation = evaluate_camera_trajectory("m0", est, gt)
+    fig = trajectory_evaluation_figure(evaluation, est, gt, title="test")
+    left, right = fig.axes[0], fig.axes[1]
+    labels = [t.get_text() for t in left.get_legend().get_texts()]
+    assert labels == ["ground truth", "gtsam-ip (aligned)", "start (frame 2)"]
+    assert [t.get_text() for t in right.get_legend().get_texts()] == [
+        "translation (mm)",
+        "rotation (deg)",
+    ]
+    path = tmp_path / "evaluation.png"
+    plot_trajectory_evaluation(evaluation, est, gt, path)
+    assert path.read_bytes()[:4] == b"\x89PNG"

@@ -182,6 +182,21 @@ def test_trajectory_tum_has_every_frame_at_its_timestamp_and_is_accurate(e2e):
     assert s["trans_median_mm"] <= 5.0 and s["rot_median_deg"] <= 0.3, s
 
 
+def test_trajectory_tum_has_one_stamp_precision_and_plain_zeros(e2e, one_frame, tmp_path):
+    _, out, _, _ = e2e
+    rows = [
+        ln.split()
+        for ln in (out / "maps" / "m0" / "trajectory.tum").read_text().splitlines()
+        if not ln.startswith("#")
+    ]
+    assert {len(r[0].split(".")[1]) for r in rows} == {9}
+    assert not any("e" in v.lower() for r in rows for v in r)
+    single = tmp_path / "single"
+    assert_ok(_run(one_frame, "--out", single))
+    text = (single / "maps" / "m0" / "trajectory.tum").read_text().splitlines()
+    assert text[1:] == ["0.000000000 0 0 0 0 0 0 1"]  # the first frame defines the map frame
+
+
 def test_model_ply_is_a_coloured_cloud_in_front_of_the_first_camera(e2e):
     import open3d as o3d
 
@@ -321,8 +336,8 @@ def test_an_empty_sequence_fails_with_one_line_and_writes_nothing(frames, tmp_pa
     "text, needles",
     [
         ("foo: 1\n", ["unknown key(s) ['foo']"]),
-        ("registration: {ratioo: 0.8}\n", [".registration: unknown key(s) ['ratioo']"]),
-        ("frontend: {max_keypoints: many}\n", [".frontend.max_keypoints: expected an integer"]),
+        ("registration: {ratioo: 0.8}\n", [": registration: unknown key(s) ['ratioo']"]),
+        ("frontend: {max_keypoints: many}\n", [": frontend.max_keypoints: expected an integer"]),
         ("registration: {ratio: 2}\n", [": registration.ratio = 2.0 is above its maximum 1.0"]),
         ("mapping: {optimizer: gn}\n", [": mapping.optimizer = 'gn' is not one of"]),
         ("registration: {ratio: .nan}\n", [": registration.ratio = nan is not a number"]),
@@ -346,10 +361,40 @@ def test_a_missing_config_file_fails(one_frame, tmp_path):
     assert not (tmp_path / "run").exists()
 
 
-@pytest.mark.parametrize("n", [0, -3])
-def test_max_frames_below_one_fails(one_frame, tmp_path, n):
+def assert_usage_error(r, command, *needles):
+    """Bad arguments: exit 2 (argparse's convention), the usage, then one error line."""
+    assert r.returncode == 2, (r.stdout, r.stderr)
+    assert "Traceback" not in r.stderr
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert lines[0].startswith(f"usage: gtsam-ip {command}"), lines
+    assert lines[-1].startswith(f"gtsam-ip {command}: error: "), lines
+    for needle in needles:
+        assert needle in lines[-1], lines[-1]
+
+
+@pytest.mark.parametrize("n", ["0", "-3", "abc", "2.5"])
+def test_max_frames_that_is_not_a_positive_integer_is_a_usage_error(one_frame, tmp_path, n):
     r = _run(one_frame, "--out", tmp_path / "run", "--max-frames", n)
-    assert_one_line_error(r, f"--max-frames must be at least 1, got {n}")
+    assert_usage_error(r, "run", f"argument --max-frames: must be a positive integer, got '{n}'")
+    assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["--sync-tolerance", "0"], "argument --sync-tolerance: must be a positive number"),
+        (["--depth-scale", "-5"], "argument --depth-scale: must be a positive number"),
+        (["--rate", "nan"], "argument --rate: must be a positive number, got 'nan'"),
+        (["--intrinsics", "500", "500", "320", "240", "640.5", "480"], "--intrinsics: invalid"),
+        (["--camera", "tum-fr9"], "argument --camera: invalid choice: 'tum-fr9'"),
+        (["--camera", "tum-fr1", "--intrinsics-file", "x.json"], "not allowed with argument"),
+        (["--distortion", "0.1", "0.2"], "argument --distortion: expected 5 arguments"),
+        (["--gt-camera-frame", "cam"], "--gt-camera-frame needs --gt-world-frame"),
+    ],
+)
+def test_bad_read_options_are_usage_errors(one_frame, tmp_path, args, needle):
+    r = _run(one_frame, "--out", tmp_path / "run", *args)
+    assert_usage_error(r, "run", needle)
     assert not (tmp_path / "run").exists()
 
 
@@ -399,6 +444,45 @@ def test_an_output_in_a_missing_folder_is_refused_before_the_run(one_frame, tmp_
     assert not (tmp_path / "no").exists()
 
 
+def test_an_output_under_a_file_says_it_is_a_file(one_frame, tmp_path):
+    (tmp_path / "notes.txt").write_text("a file")
+    for out in (tmp_path / "notes.txt" / "sub", tmp_path / "notes.txt" / "a" / "b"):
+        r = _run(one_frame, "--out", out)
+        assert_one_line_error(r, f"{out}: {tmp_path / 'notes.txt'} is a file, not a folder")
+    assert (tmp_path / "notes.txt").read_text() == "a file"
+
+
+def test_verbose_works_before_and_after_the_subcommand(one_frame, tmp_path):
+    def convert(*args):
+        return subprocess.run(
+            [sys.executable, "-m", "gtsam_ip.cli", *map(str, args)],
+            capture_output=True,
+            text=True,
+            timeout=600,
+        )
+
+    before = convert("-v", "convert", one_frame, tmp_path / "a.bag", "-q")
+    after = convert("convert", one_frame, tmp_path / "b.bag", "-q", "-v")
+    for r in (before, after):
+        assert_ok(r)
+        assert "INFO gtsam_ip.io.rosbag" in r.stderr and "wrote 1 frames" in r.stderr
+    quiet = convert("convert", one_frame, tmp_path / "c.bag", "-q")
+    assert_ok(quiet)
+    assert "INFO" not in quiet.stderr
+
+
+def test_run_help_lists_every_output_and_the_exit_codes():
+    r = _run("--help")
+    assert_ok(r)
+    for name in ("summary.json", "trajectory.tum", "model.ply", "evaluation.png", "events.jsonl"):
+        assert name in r.stdout, name
+    assert "override" in r.stdout and "camera_info" in r.stdout  # --intrinsics in bags too
+    top = subprocess.run(
+        [sys.executable, "-m", "gtsam_ip.cli", "--help"], capture_output=True, text=True
+    )
+    assert "Exit codes: 0 done; 1 bad input" in top.stdout and "2 bad command-line" in top.stdout
+
+
 def test_keeping_keyframe_images_adds_a_tsdf_mesh(one_frame, tmp_path):
     config = tmp_path / "tsdf.yaml"
     config.write_text("mapping:\n  keep_keyframe_images: true\n")
@@ -409,3 +493,55 @@ def test_keeping_keyframe_images_adds_a_tsdf_mesh(one_frame, tmp_path):
 
     mesh = o3d.io.read_triangle_mesh(str(out / "maps" / "m0" / "model_mesh.ply"))
     assert len(mesh.triangles) > 1000 and mesh.has_vertex_colors()
+
+
+# ------------------------------------------------------------------ real inputs
+
+
+def test_frames_the_ground_truth_does_not_cover_are_counted(frames, tmp_path):
+    """A TUM folder whose groundtruth.txt starts after the first frame (beyond the 20 ms
+    tolerance): the other frames are evaluated and the summary says how many are not."""
+    seq = tmp_path / "late_gt"
+    write_sequence(seq, frames[:4])
+    gt = (seq / "groundtruth.txt").read_text().splitlines()
+    rows = [ln for ln in gt if not ln.startswith("#")]
+    (seq / "groundtruth.txt").write_text(
+        "\n".join([ln for ln in gt if ln.startswith("#")] + rows[1:])
+    )
+    out = tmp_path / "run"
+    r = _run(seq, "--out", out, "-q")
+    assert_ok(r)
+    s = summary_of(out)
+    assert s["ground_truth_coverage"] == {
+        "frames_with_camera_pose": 3,
+        "frames_without_camera_pose": 1,
+    }
+    assert s["evaluation"][0]["frames_evaluated"] == 3
+    assert "ground truth covers 3 of 4 frames: 1 frame(s) not evaluated" in r.stdout
+    assert s["rgb_depth_offset"] == {
+        "pairs": 4,
+        "median_ms": 0.0,
+        "min_ms": 0.0,
+        "max_ms": 0.0,
+        "max_abs_ms": 0.0,
+    }
+
+
+SHARED_PIECE = SEQUENCES_DIR.parents[1] / ".." / "shared" / "data" / "tum_fr1_rpy_240"
+
+
+@pytest.mark.skipif(not SHARED_PIECE.is_dir(), reason="../shared/data/tum_fr1_rpy_240 is absent")
+def test_a_run_on_the_real_tum_piece_records_the_colour_depth_offset(tmp_path):
+    out = tmp_path / "real"
+    r = _run(SHARED_PIECE, "--out", out, "--camera", "tum-fr1", "--max-frames", 6, "-q")
+    assert_ok(r)
+    s = summary_of(out)
+    assert s["frames_processed"] == 6
+    assert s["ground_truth_coverage"] == {
+        "frames_with_camera_pose": 6,
+        "frames_without_camera_pose": 0,
+    }
+    offset = s["rgb_depth_offset"]
+    assert offset["pairs"] == 6 and 7 < offset["median_ms"] < 15
+    assert "colour-depth offset: depth " in r.stdout and "ms after colour" in r.stdout
+    assert s["evaluation"] and s["evaluation"][0]["frames_evaluated"] >= 5

@@ -1,7 +1,9 @@
 """The ``gtsam-ip`` command line: a thin layer that parses, builds and runs.
 
-Known errors (:class:`gtsam_ip.errors.GtsamIpError`) become one line on stderr and
-exit code 1; there is never a traceback for bad input.
+Known errors (:class:`gtsam_ip.errors.GtsamIpError`: bad input) become one line on stderr
+and exit code 1; bad command-line arguments (argparse's own errors and
+:class:`gtsam_ip.cli.common.UsageError`) exit 2 after the usage line, argparse's
+convention; there is never a traceback for bad input.
 """
 
 from __future__ import annotations
@@ -27,7 +29,10 @@ gtsam-ip: interactive perception with per-object sparse RGB-D SLAM on GTSAM.
 
 Sequences are ROS1 bags (.bag), ROS2 bags (mcap or sqlite3 folders, bare .mcap),
 TUM RGB-D folders and Open3D/Redwood folders; the format is detected from the path.
-Run 'gtsam-ip COMMAND --help' for the options and outputs of each command."""
+Run 'gtsam-ip COMMAND --help' for the options and outputs of each command.
+
+Exit codes: 0 done; 1 bad input (a sequence, file or configuration that cannot be
+used: one line on stderr names it); 2 bad command-line arguments."""
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -47,18 +52,31 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for module in SUBCOMMANDS.values():
         importlib.import_module(module).add_parser(sub)
+    for subparser in sub.choices.values():
+        # -v after the subcommand too; counted with the one before it.
+        subparser.add_argument(
+            "-v",
+            "--verbose",
+            dest="verbose_after",
+            action="count",
+            default=0,
+            help="more log output (-vv for debug)",
+        )
+        subparser.set_defaults(usage_error=subparser.error)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     # Before numpy loads (api_notes): two BLAS threads fight OpenCV's for 2 cores.
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    from gtsam_ip.cli.common import UsageError
     from gtsam_ip.errors import GtsamIpError
 
     parser = build_parser()
     args = parser.parse_args(argv)
+    verbosity = args.verbose + getattr(args, "verbose_after", 0)
     logging.basicConfig(
-        level=[logging.WARNING, logging.INFO, logging.DEBUG][min(args.verbose, 2)],
+        level=[logging.WARNING, logging.INFO, logging.DEBUG][min(verbosity, 2)],
         format="%(levelname)s %(name)s: %(message)s",
     )
     if args.command is None:
@@ -66,12 +84,18 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         return int(args.func(args) or 0)
+    except UsageError as exc:
+        args.usage_error(str(exc))  # prints the usage and exits 2, as argparse does
+        raise  # not reached
     except GtsamIpError as exc:
         print(f"gtsam-ip {args.command}: error: {exc}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print(f"gtsam-ip {args.command}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # e.g. `gtsam-ip info ... | head`: the reader left early
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
 
 
 if __name__ == "__main__":

@@ -20,7 +20,11 @@ Convert a sequence, with its ground truth, into another format.
 The output format comes from --format or else from DST: '.bag' a ROS1 bag, '.mcap'
 a ROS2 mcap bag, '.db3' a ROS2 sqlite3 bag (ROS2 bags are folders, as rosbags
 writes them), anything else a TUM RGB-D folder. The output is written atomically:
-on any error nothing is left at DST."""
+on any error nothing is left at DST.
+
+The intrinsics written are the ones read (--camera, --intrinsics, --distortion apply),
+lens distortion included (camera_info D, camera.json), and each depth image keeps its own
+stamp, so a real camera's colour-depth offsets survive the conversion."""
 
 
 def add_parser(sub) -> None:

@@ -6,14 +6,19 @@ import argparse
 import json
 from pathlib import Path
 
-from gtsam_ip.cli.common import add_read_options, open_input, progress
+from gtsam_ip.cli.common import add_read_options, non_negative_int, open_input, progress
 
 HELP = """\
-Print what a sequence holds: format, frames, duration, resolution, intrinsics, the
-share of valid depth, topics (bags) and which ground truth is present.
+Print what a sequence holds: format, frames, duration, resolution, intrinsics and lens
+distortion (and where they came from), the share of valid depth, the time offset between
+paired colour and depth images, topics (bags) and which ground truth is present, with the
+number of frames the ground-truth camera poses do not cover.
 
-The share of valid depth is measured on up to --sample frames spread over the
-sequence (all frames with --sample 0)."""
+The colour-depth offset is the depth image's stamp minus the colour image's, over all
+frames: a real RGB-D camera does not take both at the same instant (TUM's Kinect: 8-14 ms),
+and the tracking sees the depth as if it were taken with the colour. The share of valid
+depth is measured on up to --sample frames spread over the sequence (all frames with
+--sample 0)."""
 
 
 def add_parser(sub) -> None:
@@ -26,7 +31,7 @@ def add_parser(sub) -> None:
     p.add_argument("sequence", type=Path, metavar="SEQUENCE", help="a bag, bag folder or folder")
     p.add_argument(
         "--sample",
-        type=int,
+        type=non_negative_int,
         default=20,
         metavar="N",
         help="frames decoded to measure valid depth (0: all; default %(default)s)",
@@ -41,14 +46,18 @@ def sequence_info(source, sample: int = 20, quiet: bool = True) -> dict:
     """Facts about an open sequence, as a JSON-serialisable dict."""
     import numpy as np
 
+    from gtsam_ip.types import stamp_offset_summary
+
     n = len(source)
     intr = source.intrinsics
+    coverage = source.camera_pose_coverage()
     info: dict = {
         "path": str(source.path),
         "format": source.format_name,
         "frames": n,
         "resolution": [intr.width, intr.height],
         "intrinsics": intr.to_dict(),
+        "rgb_depth_offset": stamp_offset_summary(source.rgb_depth_offsets_ns()),
     }
     if n == 0:
         info.update(duration_s=0.0, valid_depth=None, ground_truth={})
@@ -76,15 +85,40 @@ def sequence_info(source, sample: int = 20, quiet: bool = True) -> dict:
             "frames_sampled": len(valid),
         },
         ground_truth={
-            "camera_poses": has_pose,
+            "camera_poses": has_pose or bool(coverage),
+            "frames_with_camera_pose": coverage,
+            "frames_without_camera_pose": None if coverage is None else n - coverage,
             "object_poses": has_objects,
             "instance_masks": has_mask,
             "objects": [o.name for o in seq_gt.objects] if seq_gt else [],
             "scene": (seq_gt.scene.get("scene_name") if seq_gt else None),
         },
     )
-    info.update(source.describe())
+    described = source.describe()
+    described.pop("rgb_depth_offset", None)  # the CLI's own key above
+    info.update(described)
     return info
+
+
+def _distortion_text(intr: dict) -> str:
+    d = intr.get("distortion")
+    if not d:
+        return "none (pinhole)"
+    names = ("k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6")
+    values = "  ".join(f"{k} {v:g}" for k, v in zip(names, d, strict=False))
+    return f"{intr.get('distortion_model', 'plumb_bob')}  {values}"
+
+
+def offset_text(o: dict) -> str:
+    """The colour-depth offset summary (``stamp_offset_summary``) in words."""
+    if o["max_abs_ms"] == 0:
+        return f"none: equal stamps ({o['pairs']} pairs)"
+    median = o["median_ms"]
+    when = "after" if median >= 0 else "before"
+    return (
+        f"depth {abs(median):.1f} ms {when} colour (median), {o['min_ms']:.1f} to "
+        f"{o['max_ms']:.1f} ms, at most {o['max_abs_ms']:.1f} ms apart ({o['pairs']} pairs)"
+    )
 
 
 def format_info(info: dict) -> str:
@@ -97,7 +131,11 @@ def format_info(info: dict) -> str:
         f"resolution   {info['resolution'][0]} x {info['resolution'][1]}",
         f"intrinsics   fx {intr['fx']:.3f}  fy {intr['fy']:.3f}  cx {intr['cx']:.3f}  "
         f"cy {intr['cy']:.3f}",
+        f"distortion   {_distortion_text(intr)}",
     ]
+    origin = info.get("intrinsics_from") or info.get("camera_info")
+    if origin:
+        lines.append(f"  from       {origin}")
     if info.get("frame_id"):
         lines.append(f"frame id     {info['frame_id']}")
     vd = info.get("valid_depth")
@@ -106,11 +144,19 @@ def format_info(info: dict) -> str:
             f"valid depth  {100 * vd['mean']:.1f} % mean, {100 * vd['min']:.1f} % min "
             f"({vd['frames_sampled']} frames sampled)"
         )
+    if info.get("rgb_depth_offset"):
+        lines.append(f"colour-depth {offset_text(info['rgb_depth_offset'])}")
     gt = info.get("ground_truth") or {}
     present = [
         k.replace("_", " ") for k in ("camera_poses", "object_poses", "instance_masks") if gt.get(k)
     ]
     lines.append(f"ground truth {', '.join(present) if present else 'none'}")
+    if gt.get("frames_with_camera_pose") is not None:
+        covered, missing = gt["frames_with_camera_pose"], gt["frames_without_camera_pose"]
+        lines.append(
+            f"  camera     poses for {covered} of {info['frames']} frames"
+            + (f" ({missing} not covered by the ground truth)" if missing else "")
+        )
     if gt.get("objects"):
         lines.append(f"objects      {', '.join(gt['objects'])}")
     if gt.get("scene"):

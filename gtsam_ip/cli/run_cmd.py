@@ -6,7 +6,13 @@ import argparse
 import json
 from pathlib import Path
 
-from gtsam_ip.cli.common import add_read_options, check_output, open_input, progress
+from gtsam_ip.cli.common import (
+    add_read_options,
+    check_output,
+    open_input,
+    positive_int,
+    progress,
+)
 
 HELP = """\
 Run the per-object sparse RGB-D SLAM over a sequence and write its results.
@@ -20,7 +26,8 @@ atomically:
   DIR/config.yaml               the configuration used (defaults + --config)
   DIR/summary.json              frames total/processed/registered, unregistered frames
                                 with the reason, every map with its place in the map
-                                tree, event counts, median timing per stage (ms)
+                                tree, event counts, median timing per stage (ms), the
+                                colour-depth stamp offset, ground-truth coverage
   DIR/frames.csv                one row per processed frame
   DIR/events.jsonl              one JSON object a line: maps made, keyframes, splits,
                                 contamination skips, novel segments, lost tracking
@@ -32,13 +39,18 @@ atomically:
                                 format, timestamps in seconds: evo reads it)
   DIR/maps/<id>/model.ply       the map's coloured point-cloud model, map frame
   DIR/maps/<id>/map/            the saved map (GTSAM graph, values, planes, landmarks)
-  DIR/maps/<id>/evaluation.png  the static map's camera path against the ground truth,
-                                when the sequence has ground-truth camera poses
+  DIR/maps/<id>/evaluation.png  the static map's camera path against the ground truth
+                                (top view, start marked) and the frame-to-frame error
+                                per frame, when the sequence has ground-truth poses
 
 Every map of the run has a folder, maps ended by a split too (marked "split" in
 summary.json). The map frame is the camera frame of the map's first keyframe (a map split
 with history keeps its parent's). See docs/outputs.md; score the maps against a
-recording's ground truth with gtsam-ip evaluate."""
+recording's ground truth with gtsam-ip evaluate.
+
+The colour and depth images of a real RGB-D camera are not taken at the same instant: the
+summary records the offset between the paired stamps (depth minus colour); the tracking
+does not compensate it. Frames the ground truth does not cover are counted, not evaluated."""
 
 
 def add_parser(sub) -> None:
@@ -56,7 +68,9 @@ def add_parser(sub) -> None:
         metavar="FILE",
         help="YAML configuration; keys left out keep their defaults (docs/configuration.md)",
     )
-    p.add_argument("--max-frames", type=int, metavar="N", help="process at most N frames")
+    p.add_argument(
+        "--max-frames", type=positive_int, metavar="N", help="process at most N frames (N >= 1)"
+    )
     p.add_argument("--overwrite", action="store_true", help="replace an existing DIR")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     add_read_options(p)
@@ -68,8 +82,6 @@ def run(args: argparse.Namespace) -> int:
     from gtsam_ip.outputs import write_run
     from gtsam_ip.pipeline import load_config, run_sequence
 
-    if args.max_frames is not None and args.max_frames < 1:
-        raise InputError(None, f"--max-frames must be at least 1, got {args.max_frames}")
     check_output(args.out, args.overwrite, args.sequence)
     config = load_config(args.config)
     with open_input(args, args.sequence) as source:
@@ -80,6 +92,8 @@ def run(args: argparse.Namespace) -> int:
         with progress(None, n, "run", args.quiet) as bar:
             # A frame that cannot be read (e.g. a corrupt image) is reported, not fatal.
             result = run_sequence(source, config, max_frames=n, on_frame=lambda _: bar.update())
+        if source.camera_pose_coverage() is not None:
+            result.sequence_has_camera_ground_truth = True
     out = write_run(
         result, args.out, extra={"sequence": str(args.sequence)}, overwrite=args.overwrite
     )
@@ -126,6 +140,17 @@ def print_summary(s: dict, out: Path) -> None:
                 f"{r['trans_median_mm']:.2f} mm / {r['rot_median_deg']:.3f} deg, absolute "
                 f"error rmse {a['trans_rmse_mm']:.2f} mm (maps/{e['map']}/evaluation.png)"
             )
+    coverage = s.get("ground_truth_coverage")
+    if coverage and coverage["frames_without_camera_pose"]:
+        print(
+            f"ground truth covers {coverage['frames_with_camera_pose']} of "
+            f"{s['frames_processed']} frames: {coverage['frames_without_camera_pose']} "
+            "frame(s) not evaluated"
+        )
+    if s.get("rgb_depth_offset"):
+        from gtsam_ip.cli.info_cmd import offset_text
+
+        print(f"colour-depth offset: {offset_text(s['rgb_depth_offset'])}")
     print(
         f"median time per frame {s['timing_ms'].get('total', float('nan')):.1f} ms; "
         f"results in {out}"

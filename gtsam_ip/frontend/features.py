@@ -1,7 +1,14 @@
-"""SIFT point measurements: keypoints with valid depth, back-projected into the camera frame."""
+"""SIFT point measurements: keypoints with valid depth, back-projected into the camera frame.
+
+Lens distortion: keypoints are found in the image as recorded, so a distorted camera's
+pixel coordinates are undistorted (OpenCV's iterative inverse of the plumb_bob model) before
+back-projection; registered depth shares the colour camera's pixel grid, so the depth read
+at the recorded pixel belongs to the undistorted ray. Without distortion nothing changes.
+"""
 
 from __future__ import annotations
 
+import functools
 import logging
 
 import cv2
@@ -135,8 +142,45 @@ def fit_keypoint_depth(
     return out
 
 
+#: Iterations of OpenCV's undistortion: 40 reach 1e-12 px on the TUM freiburg1 lens
+#: (k1 = 0.26) at the image corners, where OpenCV's default 5 leave 0.1 px.
+_UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 40, 1e-12)
+
+
+def undistort_pixels(uv: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:
+    """Ideal pinhole pixel coordinates (N, 2) of pixels ``uv`` (N, 2) of the recorded
+    (distorted) image; ``uv`` itself when the camera has no distortion."""
+    if intrinsics.distortion is None or len(uv) == 0:
+        return uv
+    K = intrinsics.K  # noqa: N806
+    pts = np.ascontiguousarray(uv, dtype=np.float64).reshape(-1, 1, 2)
+    ideal = cv2.undistortPoints(pts, K, intrinsics.dist_coeffs(), P=K, criteria=_UNDISTORT_CRITERIA)
+    return ideal.reshape(-1, 2)
+
+
+@functools.lru_cache(maxsize=8)
+def pixel_rays(intrinsics: Intrinsics) -> np.ndarray:
+    """(H, W, 2) float32: the ray through each pixel centre as ``(x / z, y / z)`` in the
+    camera frame, lens distortion undone, so that ``p_cam = z * (x/z, y/z, 1)``.
+
+    Computed once per camera (~80 ms at 640x480) and cached; read-only.
+    """
+    h, w = intrinsics.height, intrinsics.width
+    v, u = np.mgrid[0:h, 0:w]
+    uv = np.column_stack([u.ravel(), v.ravel()]).astype(np.float64)
+    ideal = undistort_pixels(uv, intrinsics)
+    rays = np.empty((h * w, 2), np.float32)
+    rays[:, 0] = (ideal[:, 0] - intrinsics.cx) / intrinsics.fx
+    rays[:, 1] = (ideal[:, 1] - intrinsics.cy) / intrinsics.fy
+    rays = rays.reshape(h, w, 2)
+    rays.setflags(write=False)
+    return rays
+
+
 def backproject(uv: np.ndarray, z: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:
-    """Camera-frame points (N, 3) of pixels ``uv`` (N, 2) at z-depths ``z`` (N,)."""
+    """Camera-frame points (N, 3) of recorded pixels ``uv`` (N, 2) at z-depths ``z`` (N,)
+    (undistorted first when the camera has distortion)."""
+    uv = undistort_pixels(uv, intrinsics)
     x = (uv[:, 0] - intrinsics.cx) / intrinsics.fx * z
     y = (uv[:, 1] - intrinsics.cy) / intrinsics.fy * z
     return np.column_stack([x, y, z]).astype(np.float64)

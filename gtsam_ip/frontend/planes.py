@@ -19,6 +19,7 @@ import logging
 import numpy as np
 
 from gtsam_ip.frontend.config import FrontendConfig
+from gtsam_ip.frontend.features import pixel_rays
 from gtsam_ip.geometry import normalize_plane
 from gtsam_ip.types import Intrinsics
 
@@ -34,11 +35,19 @@ def organized_cloud(depth: np.ndarray, intrinsics: Intrinsics, stride: int) -> n
 
     Cell (i, j) is pixel (column ``j * stride``, row ``i * stride``); ``depth`` holds
     z-depths in metres with NaN where invalid. float32 is ample for metres and halves the
-    memory traffic of the per-pixel geometry.
+    memory traffic of the per-pixel geometry. A camera with lens distortion back-projects
+    each pixel along its undistorted ray (:func:`~gtsam_ip.frontend.features.pixel_rays`,
+    cached per camera).
     """
     z = depth[::stride, ::stride]
     h, w = z.shape
     cloud = np.empty((h, w, 3), np.float32)
+    if intrinsics.distortion is not None:
+        rays = pixel_rays(intrinsics)[::stride, ::stride]
+        np.multiply(rays[..., 0], z, out=cloud[..., 0])
+        np.multiply(rays[..., 1], z, out=cloud[..., 1])
+        cloud[..., 2] = z
+        return cloud
     u = np.arange(0, depth.shape[1], stride, dtype=np.float64)
     v = np.arange(0, depth.shape[0], stride, dtype=np.float64)
     np.multiply(

@@ -7,6 +7,10 @@ Two layouts are accepted (extra keys are ignored):
 - Open3D's: ``{"width": .., "height": .., "intrinsic_matrix": [9 numbers]}`` with the 3x3
   matrix stored column-major (``[fx, 0, 0, 0, fy, 0, cx, cy, 1]``), as written by
   ``open3d.io.write_pinhole_camera_intrinsic``.
+
+Either may add lens distortion: ``"distortion": [k1, k2, p1, p2, k3]`` (OpenCV's order;
+four coefficients are completed with k3 = 0) and optionally ``"distortion_model"``
+(``plumb_bob``, the default, ``radtan``, or ``rational_polynomial`` with 8 coefficients).
 """
 
 from __future__ import annotations
@@ -20,7 +24,7 @@ import numpy as np
 
 from gtsam_ip.errors import InputError
 from gtsam_ip.io.atomic import write_text_atomic
-from gtsam_ip.types import Intrinsics
+from gtsam_ip.types import Intrinsics, distortion_coefficients
 
 _OURS = ("fx", "fy", "cx", "cy")
 
@@ -87,7 +91,26 @@ def intrinsics_from_dict(data: dict[str, Any], path: str | Path) -> Intrinsics:
         fx, fy, cx, cy = (_number(path, data, k) for k in _OURS)
     if fx <= 0 or fy <= 0:
         raise InputError(path, f"focal lengths must be positive, got fx={fx}, fy={fy}")
-    return Intrinsics(float(fx), float(fy), float(cx), float(cy), width, height)
+    return Intrinsics(
+        float(fx), float(fy), float(cx), float(cy), width, height, _distortion(path, data)
+    )
+
+
+def _distortion(path: Path, data: dict[str, Any]) -> tuple[float, ...] | None:
+    values = data.get("distortion")
+    model = data.get("distortion_model", "plumb_bob")
+    if values is None:
+        return None
+    if not isinstance(model, str):
+        raise InputError(path, f"'distortion_model' must be a string, got {model!r}")
+    if not isinstance(values, list) or not all(
+        isinstance(v, int | float) and not isinstance(v, bool) for v in values
+    ):
+        raise InputError(path, f"'distortion' must be a list of numbers, got {values!r}")
+    try:
+        return distortion_coefficients(values, model)
+    except ValueError as exc:
+        raise InputError(path, f"'distortion': {exc}") from None
 
 
 def load_intrinsics(path: str | Path) -> Intrinsics:

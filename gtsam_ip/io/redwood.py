@@ -19,7 +19,12 @@ import numpy as np
 from gtsam_ip.errors import ConfigError, FormatError, InputError
 from gtsam_ip.io.images import check_image_size, read_depth_image, read_rgb_image
 from gtsam_ip.io.intrinsics_file import load_intrinsics
-from gtsam_ip.io.source import ReadOptions, SequenceSource
+from gtsam_ip.io.source import (
+    ReadOptions,
+    SequenceSource,
+    given_intrinsics,
+    with_distortion_option,
+)
 from gtsam_ip.types import DEFAULT_FRAME_ID, FrameGroundTruth, Intrinsics, RGBDFrame
 
 log = logging.getLogger(__name__)
@@ -130,10 +135,13 @@ class RedwoodSource(SequenceSource):
 
     @staticmethod
     def _resolve_intrinsics(folder: Path, options: ReadOptions) -> tuple[Intrinsics, str]:
-        if options.intrinsics is not None:
-            return options.intrinsics, "options"
-        if options.intrinsics_file is not None:
-            return load_intrinsics(options.intrinsics_file), str(options.intrinsics_file)
+        given = given_intrinsics(options)
+        if given is None:
+            given = RedwoodSource._folder_intrinsics(folder)
+        return with_distortion_option(given[0], options), given[1]
+
+    @staticmethod
+    def _folder_intrinsics(folder: Path) -> tuple[Intrinsics, str]:
         candidates = sorted(p.name for p in folder.glob("*.json") if p.is_file())
         if len(candidates) > 1:
             raise FormatError(
@@ -145,7 +153,8 @@ class RedwoodSource(SequenceSource):
             raise InputError(
                 folder,
                 "no camera intrinsics: put an Open3D camera JSON (width, height, "
-                "intrinsic_matrix) in the folder or give an intrinsics file",
+                "intrinsic_matrix) in the folder, or give --intrinsics FX FY CX CY W H, "
+                "--intrinsics-file JSON or a named --camera",
             )
         return load_intrinsics(folder / candidates[0]), candidates[0]
 

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import abc
 import dataclasses
-import difflib
 import functools
 import json
 import logging
@@ -42,14 +41,25 @@ from gtsam_ip.errors import ConfigError, FormatError, InputError, OutputError
 from gtsam_ip.geometry import T_from_xyz_quat, T_to_xyz_quat
 from gtsam_ip.io import codecs
 from gtsam_ip.io.atomic import atomic_output
-from gtsam_ip.io.intrinsics_file import load_intrinsics
-from gtsam_ip.io.source import ReadOptions, SequenceSource, SequenceWriter, WriteOptions
+from gtsam_ip.io.bag_topics import choose_topics, describe_types, is_depth_name
+from gtsam_ip.io.cameras import is_openni_default
+from gtsam_ip.io.source import (
+    ReadOptions,
+    SequenceSource,
+    SequenceWriter,
+    WriteOptions,
+    given_intrinsics,
+    with_distortion_option,
+)
+from gtsam_ip.io.tf_tree import TransformTree, frame_name
 from gtsam_ip.io.tum_trajectory import associate
 from gtsam_ip.types import (
     FrameGroundTruth,
     Intrinsics,
     RGBDFrame,
     SequenceGroundTruth,
+    distortion_coefficients,
+    stamp_offset_summary,
 )
 
 log = logging.getLogger(__name__)
@@ -61,6 +71,7 @@ GT_INSTANCE_MASK_TOPIC = "/ground_truth/instance_mask"
 GT_SCENE_TOPIC = "/ground_truth/scene"
 JOINT_STATES_TOPIC = "/joint_states"
 TF_TOPIC = "/tf"
+TF_STATIC_TOPIC = "/tf_static"
 #: Parent frame of the ground-truth poses.
 WORLD_FRAME = "world"
 #: Parent frame of the camera in /tf.
@@ -71,11 +82,17 @@ COMPRESSED_IMAGE = "sensor_msgs/msg/CompressedImage"
 CAMERA_INFO = "sensor_msgs/msg/CameraInfo"
 POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
 TF_MESSAGE = "tf2_msgs/msg/TFMessage"
+#: ROS1's older tf message (the TUM benchmark's bags); the same layout as TFMessage.
+TF_MESSAGE_ROS1 = "tf/msg/tfMessage"
+TF_TYPES = (TF_MESSAGE, TF_MESSAGE_ROS1)
 STRING = "std_msgs/msg/String"
 JOINT_STATE = "sensor_msgs/msg/JointState"
 
 IMAGE_TYPES = (IMAGE, COMPRESSED_IMAGE)
 COMPRESSIONS = ("none", "png", "jpeg")
+#: Image encodings (and compressed formats) that hold colour, and that hold depth.
+_COLOUR_ENCODINGS = ("rgb8", "bgr8", "rgba8", "bgra8", "mono8", "bayer")
+_DEPTH_ENCODINGS = ("16uc1", "32fc1", "mono16", "compresseddepth")
 
 # ROS1's tf2_msgs/TFMessage; its md5 is the real one (94810edda583a504dfda3829e70d7eec).
 _TF_MESSAGE_DEF = "geometry_msgs/TransformStamped[] transforms\n"
@@ -130,6 +147,7 @@ class _FrameEntry:
     frame_id: str
     rgb: _MessageRef
     depth: _MessageRef
+    depth_stamp_ns: int
 
 
 def _resolve_bag_path(path: Path) -> Path:
@@ -207,35 +225,115 @@ class BagSource(SequenceSource):
     def _fail(self, problem: str) -> FormatError:
         return FormatError(self._bag_path, problem)
 
-    def _image_topic(self, wanted: str, role: str, transport_suffix: str) -> str:
-        """``wanted`` if it is in the bag, else its image_transport sub-topic, else an error."""
-        topics = self._reader.topics
-        for topic in (wanted, wanted + transport_suffix):
-            if topic in topics:
-                info = topics[topic]
-                if info.msgtype not in IMAGE_TYPES:
-                    raise self._fail(
-                        f"{role} topic {topic} carries {info.msgtype}, "
-                        "not sensor_msgs/Image or sensor_msgs/CompressedImage"
-                    )
-                if topic != wanted:
-                    log.info("%s: %s is absent, reading %s", self._bag_path, wanted, topic)
-                return topic
-        images = sorted(t for t, info in topics.items() if info.msgtype in IMAGE_TYPES)
-        # A depth topic is the likely intended alternative of a depth topic, and vice versa.
-        same_kind = [t for t in images if ("depth" in t) == ("depth" in wanted)] or images
-        raise self._fail(self._missing_topic_message(role, wanted, same_kind, images, "image"))
+    def _resolve_topics(self) -> None:
+        """The RGB, depth and (when the intrinsics come from the bag) camera_info topics.
 
-    @staticmethod
-    def _missing_topic_message(
-        role: str, wanted: str, likely: list[str], available: list[str], kind: str
-    ) -> str:
-        message = f"no {role} topic {wanted}"
-        close = difflib.get_close_matches(wanted, likely, n=1, cutoff=0.5)
-        if close:
-            message += f" (did you mean {close[0]}?)"
-        listed = ", ".join(available) if available else "none"
-        return f"{message}; {kind} topics in the bag: {listed}"
+        In a bag without Fetch's head-camera topics, a topic left at its (Fetch) default is
+        guessed when the bag has exactly one candidate for it (a warning names the choice);
+        everything that cannot be settled is one error naming every missing topic.
+        """
+        opts = self.options
+        topics = {name: info.msgtype for name, info in self._reader.topics.items()}
+        defaults = ReadOptions()
+        if not any(m in IMAGE_TYPES for m in topics.values()):
+            raise self._fail(
+                "no image topics (sensor_msgs/Image or CompressedImage): the bag holds "
+                f"{describe_types(topics)}; gtsam-ip reads colour and depth images, not point "
+                "clouds or other messages"
+            )
+        need_info = given_intrinsics(opts) is None
+        # A bag with any of Fetch's head-camera topics is a Fetch bag: what is missing there
+        # is reported with the closest name (its depth/image_raw is not registered to RGB).
+        fetch = (
+            defaults.rgb_topic,
+            defaults.rgb_topic + "/compressed",
+            defaults.depth_topic,
+            defaults.depth_topic + "/compressedDepth",
+            defaults.camera_info_topic,
+        )
+        may_guess = opts.guess_topics and not any(t in topics for t in fetch)
+        guess = {
+            "RGB": may_guess and opts.rgb_topic == defaults.rgb_topic,
+            "depth": may_guess and opts.depth_topic == defaults.depth_topic,
+            "camera_info": may_guess and opts.camera_info_topic == defaults.camera_info_topic,
+        }
+        choice = choose_topics(
+            topics,
+            opts.rgb_topic,
+            opts.depth_topic,
+            opts.camera_info_topic if need_info else None,
+            guess,
+        )
+        if choice.problems:
+            images = sorted(t for t, m in topics.items() if m in IMAGE_TYPES)
+            listing = f"image topics in the bag: {', '.join(images)}"
+            if any(p.startswith("no camera_info") for p in choice.problems):
+                infos = sorted(t for t, m in topics.items() if m == CAMERA_INFO)
+                listing += f"; CameraInfo topics: {', '.join(infos) or 'none'}"
+            raise self._fail(f"{'; '.join(choice.problems)}; {listing}")
+        if choice.guessed:
+            chosen = ", ".join(f"{role} {topic}" for role, topic in choice.guessed.items())
+            log.warning(
+                "%s: the default (Fetch) topics are absent; reading %s "
+                "(--rgb-topic, --depth-topic, --camera-info-topic choose others)",
+                self._bag_path,
+                chosen,
+            )
+        for role, wanted, got in (
+            ("RGB", opts.rgb_topic, choice.rgb),
+            ("depth", opts.depth_topic, choice.depth),
+        ):
+            if got != wanted and role not in choice.guessed:
+                log.info("%s: %s is absent, reading %s", self._bag_path, wanted, got)
+        self._rgb_topic, self._depth_topic = str(choice.rgb), str(choice.depth)
+        self._info_topic = choice.camera_info or opts.camera_info_topic
+        self._guessed_topics = dict(choice.guessed)
+        self._check_stream_kinds(topics)
+
+    def _first_message(self, topic: str) -> Any | None:
+        scan = self._scan(self._connections(topic))
+        try:
+            first = next(scan, None)
+        finally:
+            scan.close()
+        return None if first is None else first[2]
+
+    def _check_stream_kinds(self, topics: dict[str, str]) -> None:
+        """The RGB topic must hold colour and the depth topic depth: say what a wrong one holds
+        (its type and encoding) instead of failing later on a decoding or pairing error."""
+        if self._rgb_topic == self._depth_topic:
+            raise self._fail(
+                f"the RGB and depth topics are both {self._rgb_topic}; depth topics in the bag: "
+                + (", ".join(t for t in sorted(topics) if is_depth_name(t)) or "none")
+            )
+        for role, topic in (("depth", self._depth_topic), ("RGB", self._rgb_topic)):
+            msg = self._first_message(topic)
+            if msg is None:
+                continue
+            compressed = topics[topic] == COMPRESSED_IMAGE
+            encoding = str(msg.format if compressed else msg.encoding)
+            text = encoding.lower().replace(" ", "")
+            holds_depth = any(k in text for k in _DEPTH_ENCODINGS)
+            holds_colour = not holds_depth and (
+                any(text.startswith(k) or f";{k}" in text for k in _COLOUR_ENCODINGS)
+                or (compressed and any(k in text for k in ("jpeg", "jpg")))
+            )
+            wrong = holds_colour if role == "depth" else holds_depth
+            if wrong:
+                what = "colour images" if role == "depth" else "depth images"
+                others = sorted(
+                    t
+                    for t, m in topics.items()
+                    if m in IMAGE_TYPES and is_depth_name(t) == (role == "depth") and t != topic
+                )
+                wanted = "depth (16UC1, 32FC1 or compressedDepth)" if role == "depth" else "colour"
+                kind = "depth" if role == "depth" else "other image"
+                field_name = "format" if compressed else "encoding"
+                raise self._fail(
+                    f"the {role} topic {topic} holds {what} ({topics[topic]}, {field_name} "
+                    f"{encoding!r}), not {wanted}; {kind} topics in the bag: "
+                    f"{', '.join(others) or 'none'}"
+                )
 
     def _connections(self, topic: str) -> list[Connection]:
         return [c for c in self._reader.connections if c.topic == topic]
@@ -281,8 +379,7 @@ class BagSource(SequenceSource):
                 for name, info in sorted(reader.topics.items())
             ],
         }
-        self._rgb_topic = self._image_topic(opts.rgb_topic, "RGB", "/compressed")
-        self._depth_topic = self._image_topic(opts.depth_topic, "depth", "/compressedDepth")
+        self._resolve_topics()
         topics = self._reader.topics
         self._rgb_compressed = topics[self._rgb_topic].msgtype == COMPRESSED_IMAGE
         self._depth_compressed = topics[self._depth_topic].msgtype == COMPRESSED_IMAGE
@@ -296,6 +393,10 @@ class BagSource(SequenceSource):
             + self._optional_topic(GT_INSTANCE_MASK_TOPIC, IMAGE)
             + self._optional_topic(GT_SCENE_TOPIC, STRING)
         )
+        tf_conns: list[Connection] = []
+        if opts.gt_world_frame is not None:
+            tf_conns = self._tf_connections()
+        tf_tree = TransformTree()
 
         rgb: list[tuple[int, str, _MessageRef]] = []
         depth: list[tuple[int, _MessageRef]] = []
@@ -305,7 +406,7 @@ class BagSource(SequenceSource):
         scene_text: str | None = None
         same_time: dict[tuple[int, int], int] = {}
 
-        for conn, bag_time, msg in self._scan(rgb_conns + depth_conns + gt_conns):
+        for conn, bag_time, msg in self._scan(rgb_conns + depth_conns + gt_conns + tf_conns):
             key = (id(conn), bag_time)
             ordinal = same_time[key] = same_time.get(key, -1) + 1
             ref = _MessageRef(conn, bag_time, ordinal)
@@ -324,6 +425,15 @@ class BagSource(SequenceSource):
                 self._gt_mask[_stamp_ns(msg.header.stamp)] = ref
             elif topic == GT_SCENE_TOPIC and scene_text is None:
                 scene_text = str(msg.data)
+            elif topic in (TF_TOPIC, TF_STATIC_TOPIC) and conn in tf_conns:
+                for tf in msg.transforms:
+                    tf_tree.add(
+                        str(tf.header.frame_id),
+                        str(tf.child_frame_id),
+                        _stamp_ns(tf.header.stamp),
+                        self._transform_to_T(tf.transform, topic),
+                        static=topic == TF_STATIC_TOPIC,
+                    )
 
         if not rgb:
             raise self._fail(f"RGB topic {self._rgb_topic} has no messages")
@@ -331,6 +441,10 @@ class BagSource(SequenceSource):
             raise self._fail(f"depth topic {self._depth_topic} has no messages")
         self._frames = self._pair(rgb, depth)
         self._ground_truth = self._parse_scene(scene_text)
+        self._has_camera_gt = GT_CAMERA_POSE_TOPIC in {c.topic for c in gt_conns}
+        self._tf_gt: str | None = None
+        if opts.gt_world_frame is not None:
+            self._poses_from_tf(tf_tree)
 
     def _pair(
         self, rgb: list[tuple[int, str, _MessageRef]], depth: list[tuple[int, _MessageRef]]
@@ -357,28 +471,73 @@ class BagSource(SequenceSource):
                 len(rgb),
                 self.options.sync_tolerance_s,
             )
-        return [_FrameEntry(rgb[i][0], rgb[i][1] or "", rgb[i][2], depth[j][1]) for i, j in pairs]
+        return [
+            _FrameEntry(rgb[i][0], rgb[i][1] or "", rgb[i][2], depth[j][1], depth[j][0])
+            for i, j in pairs
+        ]
+
+    def _tf_connections(self) -> list[Connection]:
+        topics = self._reader.topics
+        conns = []
+        for topic in (TF_TOPIC, TF_STATIC_TOPIC):
+            info = topics.get(topic)
+            if info is not None and info.msgtype in TF_TYPES:
+                conns += self._connections(topic)
+            elif info is not None:
+                log.warning("%s: ignoring %s: it carries %s", self._bag_path, topic, info.msgtype)
+        if not conns:
+            raise self._fail(
+                f"ground truth from /tf was asked for (world frame {self.options.gt_world_frame}) "
+                "but the bag has no /tf or /tf_static"
+            )
+        return conns
+
+    def _poses_from_tf(self, tree: TransformTree) -> None:
+        """T_world_cam of every frame from the /tf chain world -> camera (within the
+        sync tolerance of the frame's RGB stamp); ``/ground_truth/camera_pose`` is replaced."""
+        opts = self.options
+        world = frame_name(str(opts.gt_world_frame))
+        frames = tree.frames()
+        cameras = {frame_name(opts.gt_camera_frame or e.frame_id) for e in self._frames}
+        missing = sorted(f for f in {world, *cameras} if f not in frames)
+        if missing:
+            raise self._fail(
+                f"ground truth from /tf: no frame {', '.join(missing)} in /tf "
+                f"(its frames: {', '.join(sorted(frames)) or 'none'}; choose them with "
+                "--gt-world-frame and --gt-camera-frame)"
+            )
+        tolerance_ns = round(opts.sync_tolerance_s * 1e9)
+        self._gt_pose = {}
+        for e in self._frames:
+            camera = opts.gt_camera_frame or e.frame_id
+            T = tree.lookup(world, camera, e.stamp_ns, tolerance_ns)  # noqa: N806
+            if T is not None:
+                self._gt_pose[e.stamp_ns] = T
+        self._has_camera_gt = True
+        self._tf_gt = f"/tf {world} -> {', '.join(sorted(cameras))}"
+        if not self._gt_pose:
+            log.warning(
+                "%s: %s gives no pose within %g s of any frame",
+                self._bag_path,
+                self._tf_gt,
+                opts.sync_tolerance_s,
+            )
 
     def _read_intrinsics(self) -> Intrinsics:
-        """The user's intrinsics, else the first camera_info message's (sizes checked later)."""
-        if self.options.intrinsics is not None:
-            return self.options.intrinsics
-        if self.options.intrinsics_file is not None:
-            return load_intrinsics(self.options.intrinsics_file)
-        topic = self.options.camera_info_topic
-        info = self._reader.topics.get(topic)
-        if info is None or info.msgtype != CAMERA_INFO:
-            infos = sorted(t for t, i in self._reader.topics.items() if i.msgtype == CAMERA_INFO)
-            message = self._missing_topic_message("camera_info", topic, infos, infos, "CameraInfo")
-            raise self._fail(f"{message}; give the intrinsics explicitly instead")
-        scan = self._scan(self._connections(topic))
-        first = next(scan, None)
-        scan.close()
-        if first is None:
+        """The user's intrinsics (--intrinsics, --camera, --intrinsics-file), else the first
+        camera_info message's K and D; ``options.distortion`` replaces D (sizes checked
+        later)."""
+        given = given_intrinsics(self.options)
+        if given is not None:
+            self._intrinsics_from = given[1]
+            return with_distortion_option(given[0], self.options)
+        topic = self._info_topic
+        self._intrinsics_from = topic
+        msg = self._first_message(topic)
+        if msg is None:
             raise self._fail(f"camera_info topic {topic} has no messages")
-        msg = first[2]
-        # ROS1 definitions spell the matrix K, ROS2 ones k. The definitions travel with the
-        # bag, so a ROS1 bag converted to ROS2 by rosbags-convert still says K.
+        # ROS1 definitions spell the matrices K and D, ROS2 ones k and d. The definitions
+        # travel with the bag, so a ROS1 bag converted to ROS2 by rosbags-convert still says K.
         fields = {f.name for f in dataclasses.fields(msg)}
         spelling = next((name for name in ("k", "K") if name in fields), None)
         if spelling is None:
@@ -386,7 +545,27 @@ class BagSource(SequenceSource):
         K = np.asarray(getattr(msg, spelling), dtype=float)  # noqa: N806
         if K.size != 9 or not np.isfinite(K).all() or K[0] <= 0 or K[4] <= 0:
             raise self._fail(f"camera_info on {topic} has no valid K (uncalibrated camera?)")
-        return Intrinsics.from_K(K, int(msg.width), int(msg.height))
+        d_name = next((name for name in ("d", "D") if name in fields), None)
+        d = np.asarray(getattr(msg, d_name) if d_name else [], dtype=float)
+        model = str(getattr(msg, "distortion_model", "") or "plumb_bob")
+        try:
+            distortion = distortion_coefficients(d, model)
+        except ValueError as exc:
+            raise self._fail(
+                f"camera_info on {topic}: {exc}; give the intrinsics and --distortion instead, "
+                "or read rectified images"
+            ) from None
+        intr = Intrinsics.from_K(K, int(msg.width), int(msg.height), distortion)
+        if is_openni_default(intr):
+            log.warning(
+                "%s: camera_info on %s holds the OpenNI driver's default calibration "
+                "(fx = fy = 525, cx = 319.5, cy = 239.5, no distortion), not this camera's: "
+                "for the TUM benchmark's bags pass --camera tum-fr1, tum-fr2 or tum-fr3, "
+                "else --intrinsics (which override camera_info)",
+                self._bag_path,
+                topic,
+            )
+        return with_distortion_option(intr, self.options)
 
     def _size_intrinsics(self) -> None:
         """Some drivers leave CameraInfo's size at 0: take it from the first RGB image."""
@@ -395,7 +574,9 @@ class BagSource(SequenceSource):
             return
         entry = self._frames[0]
         height, width = self._rgb(self._fetch(entry.rgb), entry.stamp_ns).shape[:2]
-        self._intrinsics = Intrinsics(intr.fx, intr.fy, intr.cx, intr.cy, width, height)
+        self._intrinsics = Intrinsics(
+            intr.fx, intr.fy, intr.cx, intr.cy, width, height, intr.distortion
+        )
 
     def _parse_scene(self, text: str | None) -> SequenceGroundTruth | None:
         if text is None:
@@ -537,6 +718,7 @@ class BagSource(SequenceSource):
             index=i,
             frame_id=entry.frame_id,
             ground_truth=self._frame_ground_truth(entry.stamp_ns, depth.shape),
+            depth_timestamp_ns=entry.depth_stamp_ns,
         )
 
     @property
@@ -562,26 +744,31 @@ class BagSource(SequenceSource):
             **self._bag_facts,
             "rgb_topic": f"{self._rgb_topic} ({msgtypes[self._rgb_topic]})",
             "depth_topic": f"{self._depth_topic} ({msgtypes[self._depth_topic]})",
-            "camera_info": self._intrinsics_origin(),
+            "camera_info": self._intrinsics_from,
+            "guessed_topics": dict(self._guessed_topics),
             "unpaired_rgb_messages": self._unpaired_rgb,
+            "rgb_depth_offset": stamp_offset_summary(self.rgb_depth_offsets_ns()),
+            "camera_poses": self.camera_pose_coverage() or 0,
             "ground_truth_topics": [
                 t
                 for t in (GT_CAMERA_POSE_TOPIC, GT_OBJECT_POSES_TOPIC, GT_INSTANCE_MASK_TOPIC)
                 if t in msgtypes
             ]
-            + ([GT_SCENE_TOPIC] if self._ground_truth else []),
+            + ([GT_SCENE_TOPIC] if self._ground_truth else [])
+            + ([self._tf_gt] if self._tf_gt else []),
         }
         custom = self._metadata.get("custom_data")
         if custom:
             out["custom_data"] = dict(custom)
         return out
 
-    def _intrinsics_origin(self) -> str:
-        if self.options.intrinsics is not None:
-            return "given in the read options"
-        if self.options.intrinsics_file is not None:
-            return str(self.options.intrinsics_file)
-        return self.options.camera_info_topic
+    def rgb_depth_offsets_ns(self) -> np.ndarray:
+        return np.array([e.depth_stamp_ns - e.stamp_ns for e in self._frames], dtype=np.int64)
+
+    def camera_pose_coverage(self) -> int | None:
+        if not self._has_camera_gt:
+            return None
+        return sum(e.stamp_ns in self._gt_pose for e in self._frames)
 
     def close(self) -> None:
         reader, self._reader = getattr(self, "_reader", None), None
@@ -625,7 +812,7 @@ class _MessageFactory:
     def camera_info(self, header: Any, intr: Intrinsics) -> Any:
         K = intr.K  # noqa: N806
         P = np.hstack([K, np.zeros((3, 1))])  # noqa: N806
-        matrices = {"d": np.zeros(5), "k": K.reshape(-1), "r": np.eye(3).reshape(-1)}
+        matrices = {"d": intr.dist_coeffs(), "k": K.reshape(-1), "r": np.eye(3).reshape(-1)}
         matrices["p"] = P.reshape(-1)
         if self.ros1:
             matrices = {name.upper(): value for name, value in matrices.items()}
@@ -636,7 +823,7 @@ class _MessageFactory:
             header=header,
             height=intr.height,
             width=intr.width,
-            distortion_model="plumb_bob",
+            distortion_model=intr.distortion_model,
             binning_x=0,
             binning_y=0,
             roi=roi,
@@ -839,23 +1026,37 @@ class _BagWriter(SequenceWriter):
                 f"intrinsics are for {intr.width}x{intr.height} but the images are {width}x{height}"
             )
         header = make.header(t, frame.frame_id, seq)
+        # Depth at its own stamp when it was taken apart from the colour (a real camera's).
+        t_depth = t + int(frame.depth_offset_ns)
+        if t_depth < 0:
+            raise codecs.CodecError(f"the depth timestamp {t_depth} ns is negative")
+        depth_header = make.header(t_depth, frame.frame_id, seq)
         if options.compression == "none":
             rgb_msg = make.image(header, height, width, codecs.rgb_to_raw(frame.rgb))
-            depth_msg = make.image(header, height, width, codecs.depth_to_raw(frame.depth))
+            depth_msg = make.image(depth_header, height, width, codecs.depth_to_raw(frame.depth))
             sink.write(options.rgb_topic, IMAGE, rgb_msg, t)
-            sink.write(options.depth_topic, IMAGE, depth_msg, t)
+            sink.write(options.depth_topic, IMAGE, depth_msg, t_depth)
         else:
             fmt, data = codecs.rgb_to_compressed(
                 frame.rgb, options.compression, options.jpeg_quality
             )
             sink.write(options.rgb_topic, COMPRESSED_IMAGE, make.compressed(header, fmt, data), t)
             fmt, data = codecs.depth_to_compressed(frame.depth, "16UC1")
-            sink.write(options.depth_topic, COMPRESSED_IMAGE, make.compressed(header, fmt, data), t)
+            depth_msg = make.compressed(depth_header, fmt, data)
+            sink.write(options.depth_topic, COMPRESSED_IMAGE, depth_msg, t_depth)
         sink.write(options.camera_info_topic, CAMERA_INFO, make.camera_info(header, intr), t)
-        sink.write(options.depth_camera_info_topic, CAMERA_INFO, make.camera_info(header, intr), t)
+        depth_info = make.camera_info(depth_header, intr)
+        sink.write(options.depth_camera_info_topic, CAMERA_INFO, depth_info, t_depth)
 
         if robot is not None:
-            joints = make.joint_state(make.header(t, "", seq), robot.joint_names, robot.positions)
+            # A simulated robot's frames carry their joint positions (gtsam_ip.sim.world's
+            # SimFrameGroundTruth); otherwise the scene document's hold for every frame.
+            positions = robot.positions
+            moving = getattr(frame.ground_truth, "joint_positions", None)
+            if moving:
+                names = zip(robot.joint_names, robot.positions, strict=True)
+                positions = np.array([moving.get(n, v) for n, v in names], dtype=np.float64)
+            joints = make.joint_state(make.header(t, "", seq), robot.joint_names, positions)
             sink.write(JOINT_STATES_TOPIC, JOINT_STATE, joints, t)
             mount = make.transform_stamped(
                 make.header(t, BASE_FRAME, seq), frame.frame_id, robot.T_base_cam

@@ -24,6 +24,7 @@ import numpy as np
 
 from gtsam_ip.errors import ConfigError, FormatError, InputError, OutputError
 from gtsam_ip.io.atomic import atomic_output
+from gtsam_ip.io.cameras import guess_tum_camera
 from gtsam_ip.io.images import (
     check_image_size,
     depth_to_raw,
@@ -35,7 +36,14 @@ from gtsam_ip.io.intrinsics_file import (
     load_intrinsics,
     read_json_object,
 )
-from gtsam_ip.io.source import ReadOptions, SequenceSource, SequenceWriter, WriteOptions
+from gtsam_ip.io.source import (
+    ReadOptions,
+    SequenceSource,
+    SequenceWriter,
+    WriteOptions,
+    given_intrinsics,
+    with_distortion_option,
+)
 from gtsam_ip.io.tum_trajectory import (
     NS_PER_S,
     associate,
@@ -52,6 +60,7 @@ from gtsam_ip.types import (
     ObjectInfo,
     RGBDFrame,
     SequenceGroundTruth,
+    stamp_offset_summary,
 )
 
 log = logging.getLogger(__name__)
@@ -116,18 +125,34 @@ def _check_options(options: ReadOptions) -> None:
 
 
 def _resolve_intrinsics(folder: Path, options: ReadOptions) -> tuple[Intrinsics, str]:
-    """Intrinsics from the options, else the folder's camera file; and where they came from."""
-    if options.intrinsics is not None:
-        return options.intrinsics, "options"
-    if options.intrinsics_file is not None:
-        return load_intrinsics(options.intrinsics_file), str(options.intrinsics_file)
-    for name in CAMERA_FILES:
-        if (folder / name).is_file():
-            return load_intrinsics(folder / name), name
-    raise InputError(
-        folder,
-        "no camera intrinsics: put camera.json in the folder or give an intrinsics file "
-        "(JSON with fx, fy, cx, cy, width, height, or an Open3D camera JSON)",
+    """Intrinsics from the options, else the folder's camera file; and where they came from.
+
+    ``options.distortion`` replaces the distortion of either."""
+    given = given_intrinsics(options)
+    if given is None:
+        for name in CAMERA_FILES:
+            if (folder / name).is_file():
+                given = load_intrinsics(folder / name), name
+                break
+    if given is None:
+        raise InputError(folder, _no_intrinsics_message(folder))
+    return with_distortion_option(given[0], options), given[1]
+
+
+def _no_intrinsics_message(folder: Path) -> str:
+    """How to give the intrinsics, naming the benchmark's camera the folder points to."""
+    hint = guess_tum_camera(folder.resolve().name)
+    try:  # the benchmark's lists name their bag: "# file: 'rgbd_dataset_freiburg1_rpy.bag'"
+        head = (folder / "rgb.txt").read_text(errors="replace")[:500]
+        hint = hint or guess_tum_camera(" ".join(ln for ln in head.splitlines() if "#" in ln))
+    except OSError:
+        pass
+    seen = f" (this looks like freiburg{hint[-1]}: --camera {hint})" if hint else ""
+    return (
+        "no camera intrinsics: for the TUM benchmark's sequences give the published camera "
+        f"model with --camera tum-fr1, tum-fr2 or tum-fr3{seen}; otherwise --intrinsics FX FY "
+        "CX CY W H (with --distortion K1 K2 P1 P2 K3 if the images are not undistorted), "
+        "--intrinsics-file JSON, or a camera.json in the folder"
     )
 
 
@@ -172,6 +197,10 @@ class TumSource(SequenceSource):
         self._rgb_files = [folder / rgb_rows[i].fields[1] for i, _ in pairs]
         self._depth_files = [folder / depth_rows[j].fields[1] for _, j in pairs]
         self._stamps_ns = [rgb_rows[i].stamp_ns for i, _ in pairs]
+        self._depth_stamps_ns = [depth_rows[j].stamp_ns for _, j in pairs]
+        self._depth_offsets_ns = np.array(
+            [depth_rows[j].stamp_ns - rgb_rows[i].stamp_ns for i, j in pairs], dtype=np.int64
+        )
         for listing, files in (("rgb.txt", self._rgb_files), ("depth.txt", self._depth_files)):
             missing = [f for f in files if not f.is_file()]
             if missing:
@@ -252,6 +281,14 @@ class TumSource(SequenceSource):
     def depth_scale(self) -> float:
         return self._depth_scale
 
+    def rgb_depth_offsets_ns(self) -> np.ndarray:
+        return self._depth_offsets_ns.copy()
+
+    def camera_pose_coverage(self) -> int | None:
+        if not (self.path / "groundtruth.txt").is_file():
+            return None
+        return sum(T is not None for T in self._T_world_cam)
+
     def __getitem__(self, index: int) -> RGBDFrame:
         index = self._check_index(index)
         rgb_file, depth_file = self._rgb_files[index], self._depth_files[index]
@@ -279,6 +316,7 @@ class TumSource(SequenceSource):
             index=index,
             frame_id=self._frame_id,
             ground_truth=gt,
+            depth_timestamp_ns=self._depth_stamps_ns[index],
         )
 
     @property
@@ -303,6 +341,7 @@ class TumSource(SequenceSource):
             "camera_poses": sum(T is not None for T in self._T_world_cam),
             "scene.json": (gt_dir / "scene.json").is_file(),
             "instance_masks": sum(m is not None for m in self._mask_files),
+            "rgb_depth_offset": stamp_offset_summary(self._depth_offsets_ns),
         }
 
 
@@ -381,6 +420,7 @@ def _write_folder(
     gt_dir = tmp / GROUND_TRUTH_DIR
     rgb_rows: list[tuple[str, str]] = []
     depth_rows: list[tuple[str, str]] = []
+    depth_names: set[str] = set()
     mask_rows: list[tuple[str, str]] = []
     cam_stamps: list[int] = []
     cam_poses: list[np.ndarray] = []
@@ -407,11 +447,19 @@ def _write_folder(
         name = f"{stamp // NS_PER_S}.{stamp % NS_PER_S // 1000:06d}.png"
         if rgb_rows and rgb_rows[-1][1] == f"rgb/{name}":
             raise FormatError(dst, f"{where}: less than 1 us after the previous frame")
-        text_stamp = format_timestamp(stamp)
+        text_stamp = format_timestamp(stamp, 6)
+        # Depth at its own stamp when it was taken apart from the colour (a real camera's).
+        depth_stamp = stamp + int(frame.depth_offset_ns)
+        if depth_stamp < 0:
+            raise FormatError(dst, f"{where}: the depth timestamp is negative")
+        depth_name = f"{depth_stamp // NS_PER_S}.{depth_stamp % NS_PER_S // 1000:06d}.png"
+        if depth_name in depth_names:
+            raise FormatError(dst, f"{where}: depth less than 1 us after another frame's depth")
+        depth_names.add(depth_name)
         _imwrite(tmp / "rgb" / name, cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
-        _imwrite(tmp / "depth" / name, depth_to_raw(frame.depth, TUM_DEPTH_SCALE))
+        _imwrite(tmp / "depth" / depth_name, depth_to_raw(frame.depth, TUM_DEPTH_SCALE))
         rgb_rows.append((text_stamp, f"rgb/{name}"))
-        depth_rows.append((text_stamp, f"depth/{name}"))
+        depth_rows.append((format_timestamp(depth_stamp, 6), f"depth/{depth_name}"))
         gt = frame.ground_truth
         if gt is not None:
             if gt.T_world_cam is not None:

@@ -42,8 +42,9 @@ def parse_timestamp_ns(text: str) -> int:
     return int((value * NS_PER_S).to_integral_value())
 
 
-def format_timestamp(ns: int, min_decimals: int = 6) -> str:
-    """Integer ns to decimal seconds text: ``min_decimals`` decimals when exact, else more."""
+def format_timestamp(ns: int, min_decimals: int = 9) -> str:
+    """Integer ns to decimal seconds text: ``min_decimals`` decimals when exact, else more
+    (up to 9, the nanosecond); the default writes every stamp with 9 decimals."""
     sign = "-" if ns < 0 else ""
     seconds, frac = divmod(abs(int(ns)), NS_PER_S)
     digits = f"{frac:09d}".rstrip("0").ljust(min_decimals, "0")
@@ -175,8 +176,23 @@ def read_tum_trajectory(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     return stamps / 1e9, poses
 
 
+#: Decimals of the pose values in trajectory files: picometres and ~1e-12 of a quaternion,
+#: far below any sensor's precision, and above float64's rounding noise, so that a value
+#: that is zero up to rounding (1e-22) prints as 0.
+POSE_DECIMALS = 12
+
+
+def format_number(value: float, decimals: int = POSE_DECIMALS) -> str:
+    """Fixed-point text with ``decimals`` decimals and trailing zeros dropped; zero is "0"."""
+    text = f"{value:.{decimals}f}".rstrip("0").rstrip(".")
+    return "0" if text in ("", "-0") else text
+
+
 def trajectory_text(stamps_ns: Sequence[int], poses: Sequence[np.ndarray], where: Path) -> str:
-    """The text of a TUM trajectory file; ``where`` names the file in OutputError messages."""
+    """The text of a TUM trajectory file; ``where`` names the file in OutputError messages.
+
+    Timestamps have 9 decimals (exact ns), pose values :data:`POSE_DECIMALS` decimals
+    without trailing zeros (:func:`format_number`)."""
     if len(stamps_ns) != len(poses):
         raise OutputError(f"{where}: {len(stamps_ns)} timestamps but {len(poses)} poses")
     lines = ["# timestamp tx ty tz qx qy qz qw"]
@@ -187,9 +203,8 @@ def trajectory_text(stamps_ns: Sequence[int], poses: Sequence[np.ndarray], where
         q = Rotation.from_matrix(T[:3, :3]).as_quat()
         if q[3] < 0:  # one sign per rotation keeps files comparable
             q = -q
-        # 12 significant digits: sub-nanometre in translation, ~1e-12 in rotation.
-        values = " ".join(f"{v:.12g}" for v in (*T[:3, 3], *q))
-        lines.append(f"{format_timestamp(stamp)} {values}")
+        values = " ".join(format_number(float(v)) for v in (*T[:3, 3], *q))
+        lines.append(f"{format_timestamp(stamp, 9)} {values}")
     return "\n".join(lines) + "\n"
 
 
@@ -220,8 +235,10 @@ def interpolate_poses(
     """Poses at ``query_ns`` from a sorted trajectory, or None where it has no support.
 
     A query equal to a sample takes that sample; a query between two samples both within
-    ``tolerance_ns`` of it is interpolated (linear in translation, slerp in rotation);
-    anything else (outside the trajectory or in a gap) is None.
+    ``tolerance_ns`` of it is interpolated (linear in translation, slerp in rotation); else
+    the nearest sample within ``tolerance_ns`` is taken, as the TUM benchmark's tools
+    associate stamps (so a trajectory that starts a few ms after the first frame still
+    covers it); anything else (no sample that close) is None.
     """
     out: list[np.ndarray | None] = []
     stamps = sample_ns.tolist()
@@ -230,13 +247,15 @@ def interpolate_poses(
         if k < len(stamps) and stamps[k] == q:
             out.append(sample_poses[k].copy())
             continue
-        if k == 0 or k == len(stamps):
-            out.append(None)
+        before = q - stamps[k - 1] if k > 0 else None
+        after = stamps[k] - q if k < len(stamps) else None
+        bracketed = before is not None and after is not None
+        if not bracketed or before > tolerance_ns or after > tolerance_ns:
+            near = [(d, j) for d, j in ((before, k - 1), (after, k)) if d is not None]
+            d, j = min(near, default=(None, -1))
+            out.append(sample_poses[j].copy() if d is not None and d <= tolerance_ns else None)
             continue
         t0, t1 = stamps[k - 1], stamps[k]
-        if q - t0 > tolerance_ns or t1 - q > tolerance_ns:
-            out.append(None)
-            continue
         a = (q - t0) / (t1 - t0)
         T0, T1 = sample_poses[k - 1], sample_poses[k]
         R0 = Rotation.from_matrix(T0[:3, :3])

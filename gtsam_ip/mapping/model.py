@@ -92,13 +92,13 @@ def tsdf_mesh(
     for kf in keyframes:
         if kf.rgb is None or kf.depth_masked is None:
             continue
-        depth = np.asarray(kf.depth_masked, dtype=np.float32)
+        rgb, depth = _undistorted(kf)
         depth = np.where(np.isfinite(depth) & (depth > 0) & (depth <= depth_max_m), depth, 0.0)
         if not depth.any():
             continue
         p_map = transform_points(poses[kf.number], _back_project(depth[::4, ::4], kf, stride=4))
         lo, hi = np.minimum(lo, p_map.min(axis=0)), np.maximum(hi, p_map.max(axis=0))
-        frames.append((kf, depth.astype(np.float32)))
+        frames.append((kf, rgb, depth.astype(np.float32)))
     if not frames:
         return np.zeros((0, 3)), np.zeros((0, 3), np.int64), np.zeros((0, 3), np.uint8)
     margin = 2.0 * trunc_m + voxel_m
@@ -111,9 +111,9 @@ def tsdf_mesh(
         color_type=o3d.pipelines.integration.TSDFVolumeColorType.RGB8,
         origin=(lo - margin).reshape(3, 1),
     )
-    for kf, depth in frames:
+    for kf, rgb, depth in frames:
         rgbd = o3d.geometry.RGBDImage.create_from_color_and_depth(
-            o3d.geometry.Image(np.ascontiguousarray(kf.rgb, dtype=np.uint8)),
+            o3d.geometry.Image(np.ascontiguousarray(rgb, dtype=np.uint8)),
             o3d.geometry.Image(np.ascontiguousarray(depth)),
             depth_scale=1.0,
             depth_trunc=depth_max_m,
@@ -130,8 +130,29 @@ def tsdf_mesh(
     return vertices, triangles.reshape(-1, 3), colors.reshape(-1, 3)
 
 
+def _undistorted(kf: Keyframe) -> tuple[np.ndarray, np.ndarray]:
+    """The keyframe's RGB and masked depth as an ideal pinhole with the same fx, fy, cx, cy
+    sees them (open3d integrates pinhole images): remapped when the lens distorts
+    (colour bilinear, depth nearest, so no depth is invented across edges)."""
+    rgb = np.asarray(kf.rgb, dtype=np.uint8)
+    depth = np.asarray(kf.depth_masked, dtype=np.float32)
+    k = kf.intrinsics
+    if k.distortion is None:
+        return rgb, depth
+    import cv2
+
+    map_x, map_y = cv2.initUndistortRectifyMap(
+        k.K, k.dist_coeffs(), None, k.K, (k.width, k.height), cv2.CV_32FC1
+    )
+    rgb = cv2.remap(rgb, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+    depth = cv2.remap(
+        np.nan_to_num(depth, nan=0.0), map_x, map_y, cv2.INTER_NEAREST, cv2.BORDER_CONSTANT, 0.0
+    )
+    return rgb, depth
+
+
 def _back_project(depth: np.ndarray, kf: Keyframe, stride: int) -> np.ndarray:
-    """Camera-frame points of the valid pixels of a (strided) depth image."""
+    """Camera-frame points of the valid pixels of a (strided) pinhole depth image."""
     v, u = np.nonzero(depth > 0)
     z = depth[v, u].astype(float)
     u, v = u * stride, v * stride

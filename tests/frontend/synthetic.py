@@ -80,6 +80,39 @@ def _texture(h: int, w: int, rng: np.random.Generator) -> np.ndarray:
     return out
 
 
+def distort_normalized(
+    x: np.ndarray, y: np.ndarray, k: tuple[float, ...]
+) -> tuple[np.ndarray, np.ndarray]:
+    """The plumb_bob model (k1, k2, p1, p2, k3) on normalised image coordinates."""
+    k1, k2, p1, p2, k3 = k
+    r2 = x * x + y * y
+    radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    xd = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
+    yd = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
+    return xd, yd
+
+
+def undistort_normalized(
+    xd: np.ndarray, yd: np.ndarray, k: tuple[float, ...], iterations: int = 20
+) -> tuple[np.ndarray, np.ndarray]:
+    """The inverse of :func:`distort_normalized` by Newton's method (independent of OpenCV,
+    to test the front end's undistortion against)."""
+    xd, yd = np.asarray(xd, dtype=float), np.asarray(yd, dtype=float)
+    x, y = xd.copy(), yd.copy()
+    h = 1e-7
+    for _ in range(iterations):
+        fx, fy = distort_normalized(x, y, k)
+        ex, ey = fx - xd, fy - yd
+        ax, ay = distort_normalized(x + h, y, k)
+        bx, by = distort_normalized(x, y + h, k)
+        j11, j21 = (ax - fx) / h, (ay - fy) / h
+        j12, j22 = (bx - fx) / h, (by - fy) / h
+        det = j11 * j22 - j12 * j21
+        x = x - (j22 * ex - j12 * ey) / det
+        y = y - (-j21 * ex + j11 * ey) / det
+    return x, y
+
+
 def render(
     scene: Scene,
     intrinsics: Intrinsics = FETCH_HEAD_CAMERA,
@@ -87,16 +120,18 @@ def render(
     seed: int = 0,
     index: int = 0,
 ) -> RGBDFrame:
-    """Ray-cast ``scene``; the ground truth's instance mask holds the box index (-1 elsewhere)."""
+    """Ray-cast ``scene``; the ground truth's instance mask holds the box index (-1 elsewhere).
+
+    A camera with lens distortion (plumb_bob) records each pixel along its distorted ray."""
     rng = np.random.default_rng(seed)
     h, w = intrinsics.height, intrinsics.width
     T = camera_pose(scene)
     R, o = T[:3, :3], T[:3, 3]
     u, v = np.meshgrid(np.arange(w, dtype=float), np.arange(h, dtype=float))
-    rays_cam = np.stack(
-        [(u - intrinsics.cx) / intrinsics.fx, (v - intrinsics.cy) / intrinsics.fy, np.ones_like(u)],
-        axis=-1,
-    )
+    x, y = (u - intrinsics.cx) / intrinsics.fx, (v - intrinsics.cy) / intrinsics.fy
+    if intrinsics.distortion is not None:  # each pixel sees along its undistorted ray
+        x, y = undistort_normalized(x, y, intrinsics.distortion)
+    rays_cam = np.stack([x, y, np.ones_like(u)], axis=-1)
     d = rays_cam @ R.T  # world ray per pixel; its parameter t is the camera z-depth
     depth = np.full((h, w), np.inf)
     surface = np.full((h, w), -1, np.int32)

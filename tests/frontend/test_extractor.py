@@ -12,6 +12,7 @@ from gtsam_ip.frontend.config import FrontendConfig
 from gtsam_ip.frontend.extractor import FrontEnd
 from gtsam_ip.frontend.measurements import FrameMeasurements
 from gtsam_ip.frontend.planes import inlier_threshold
+from gtsam_ip.io.cameras import CAMERAS
 
 from .synthetic import Box, Scene, render, table_plane_cam, table_scene
 
@@ -326,3 +327,25 @@ def test_benchmark_tool_runs_on_synthetic_frames_and_rejects_bad_input(capsys, t
     bad.write_text("max_keypoint: 3\n")
     assert main(["--config", str(bad)]) == 1
     assert "unknown" in capsys.readouterr().err
+
+
+def test_a_distorted_camera_gives_undistorted_points_and_planes():
+    """A camera with the TUM freiburg1 lens (k1 = 0.26): with its distortion the table plane
+    and the points on it come out exact; read as a plain pinhole they do not."""
+    fr1 = CAMERAS["tum-fr1"].intrinsics
+    scene = table_scene()
+    frame = render(scene, fr1, noise=False, seed=1)
+    truth = table_plane_cam(scene)
+    errors = {}
+    with FrontEnd(dataclasses.replace(CFG, threaded=False)) as fe:
+        for name, intr in (("distorted", fr1), ("pinhole", fr1.pinhole())):
+            m = fe.process(dataclasses.replace(frame, intrinsics=intr))
+            plane = m.planes[0].plane_cam
+            angle = np.degrees(np.arccos(min(1.0, abs(float(plane[:3] @ truth[:3])))))
+            on_table = m.points.p_cam[m.points.segment == 0]
+            distance = np.abs(on_table @ truth[:3] + truth[3])
+            errors[name] = (angle, abs(plane[3] - truth[3]), float(np.median(distance)))
+    angle, offset, distance = errors["distorted"]
+    assert angle < 0.01 and offset < 1e-4 and distance < 1e-5
+    angle, offset, distance = errors["pinhole"]
+    assert angle > 0.2 and offset > 2e-3 and distance > 5e-4

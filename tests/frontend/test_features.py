@@ -10,10 +10,17 @@ from gtsam_ip.frontend.features import (
     backproject,
     depth_at_keypoints,
     fit_keypoint_depth,
+    pixel_rays,
+    undistort_pixels,
 )
-from gtsam_ip.types import FETCH_HEAD_CAMERA
+from gtsam_ip.frontend.planes import organized_cloud
+from gtsam_ip.io.cameras import CAMERAS
+from gtsam_ip.types import FETCH_HEAD_CAMERA, Intrinsics
 
-from .synthetic import Scene, render, table_scene
+from .synthetic import Scene, distort_normalized, render, table_scene, undistort_normalized
+
+#: The TUM benchmark's freiburg1 Kinect: k1 = 0.26, several pixels at the image corners.
+FR1 = CAMERAS["tum-fr1"].intrinsics
 
 
 def test_sift_on_texture_is_capped_typed_and_repeatable():
@@ -124,3 +131,72 @@ def test_backproject_inverts_the_pinhole_projection():
     proj = p @ K.T
     np.testing.assert_allclose(proj[:, :2] / proj[:, 2:], uv, atol=1e-9)
     np.testing.assert_allclose(p[:, 2], z)
+
+
+def _project(p_cam: np.ndarray, intr: Intrinsics) -> np.ndarray:
+    """Pixels of camera-frame points through a distorted camera (the test's own model)."""
+    xd, yd = distort_normalized(
+        p_cam[:, 0] / p_cam[:, 2], p_cam[:, 1] / p_cam[:, 2], intr.distortion
+    )
+    return np.column_stack([intr.fx * xd + intr.cx, intr.fy * yd + intr.cy])
+
+
+def test_the_independent_inverse_distortion_converges():
+    # Over the whole recorded image, corners included.
+    u, v = np.meshgrid(np.linspace(0, 639, 41), np.linspace(0, 479, 31))
+    xd, yd = (u - FR1.cx) / FR1.fx, (v - FR1.cy) / FR1.fy
+    x, y = undistort_normalized(xd, yd, FR1.distortion)
+    bx, by = distort_normalized(x, y, FR1.distortion)
+    assert max(np.abs(bx - xd).max(), np.abs(by - yd).max()) < 1e-12
+    assert np.hypot(x - xd, y - yd).max() * FR1.fx > 5  # several pixels at the corners
+
+
+def test_backproject_undoes_lens_distortion():
+    rng = np.random.default_rng(3)
+    # Points all over the image (corners included), 0.5-4 m away.
+    z = rng.uniform(0.5, 4.0, 400)
+    x = rng.uniform(-0.6, 0.6, 400) * z
+    y = rng.uniform(-0.47, 0.47, 400) * z
+    p_true = np.column_stack([x, y, z])
+    uv = _project(p_true, FR1)
+    inside = (uv >= 0).all(axis=1) & (uv[:, 0] <= 639) & (uv[:, 1] <= 479)
+    uv, p_true = uv[inside], p_true[inside]
+    assert len(uv) > 300 and np.abs(uv - [319.5, 239.5]).max() > 250  # near the corners too
+    np.testing.assert_allclose(backproject(uv, p_true[:, 2], FR1), p_true, atol=1e-9)
+    # Ignoring the distortion puts the corner points centimetres off.
+    pinhole = backproject(uv, p_true[:, 2], FR1.pinhole())
+    assert np.linalg.norm(pinhole - p_true, axis=1).max() > 0.02
+    ideal = undistort_pixels(uv, FR1)
+    np.testing.assert_allclose(
+        ideal, p_true[:, :2] / p_true[:, 2:] * [FR1.fx, FR1.fy] + [FR1.cx, FR1.cy], atol=1e-7
+    )
+
+
+def test_zero_distortion_is_the_plain_pinhole_bit_for_bit():
+    zero = Intrinsics(517.3, 516.5, 318.6, 255.3, 640, 480, (0.0, 0.0, 0.0, 0.0, 0.0))
+    assert zero.distortion is None and zero == FR1.pinhole() and hash(zero) == hash(FR1.pinhole())
+    rng = np.random.default_rng(0)
+    uv = rng.uniform([0, 0], [640, 480], (50, 2))
+    assert undistort_pixels(uv, zero) is uv
+    depth = rng.uniform(0.5, 3.0, (480, 640)).astype(np.float32)
+    a, b = organized_cloud(depth, zero, 2), organized_cloud(depth, FR1.pinhole(), 2)
+    assert a.tobytes() == b.tobytes()
+
+
+def test_organized_cloud_back_projects_along_undistorted_rays():
+    rng = np.random.default_rng(1)
+    depth = rng.uniform(0.5, 3.0, (480, 640)).astype(np.float32)
+    depth[::7, ::5] = np.nan
+    for stride in (1, 4):
+        cloud = organized_cloud(depth, FR1, stride)
+        z = depth[::stride, ::stride]
+        assert cloud.shape == (*z.shape, 3)
+        np.testing.assert_array_equal(cloud[..., 2], z)
+        ok = np.isfinite(z)
+        rows, cols = np.nonzero(ok)
+        uv = _project(cloud[ok].astype(np.float64), FR1)
+        # float32 rays: 1e-7 relative, a few thousandths of a pixel.
+        np.testing.assert_allclose(uv, np.column_stack([cols, rows]) * stride, atol=5e-3)
+    rays = pixel_rays(FR1)
+    assert rays.shape == (480, 640, 2) and rays.dtype == np.float32 and not rays.flags.writeable
+    assert pixel_rays(FR1) is rays  # computed once per camera

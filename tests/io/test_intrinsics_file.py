@@ -100,3 +100,56 @@ def test_errors_missing_malformed_and_not_an_object(tmp_path):
     bad.write_bytes(b"\xff\xfe\x00")
     with pytest.raises(InputError, match="cannot read"):
         load_intrinsics(bad)
+
+
+# --------------------------------------------------------------------------- distortion
+
+FR1_D = [0.2624, -0.9531, -0.0054, 0.0026, 1.1633]
+
+
+def test_distortion_round_trips_and_a_pinhole_file_stays_as_it_was(tmp_path):
+    distorted = CAMERA.with_distortion(FR1_D)
+    path = tmp_path / "camera.json"
+    save_intrinsics(path, distorted, frame_id="cam")
+    doc = json.loads(path.read_text())
+    assert doc["distortion"] == FR1_D and doc["distortion_model"] == "plumb_bob"
+    assert load_intrinsics(path) == distorted
+    save_intrinsics(path, CAMERA)
+    assert set(json.loads(path.read_text())) == {"fx", "fy", "cx", "cy", "width", "height"}
+    assert Intrinsics.from_dict(CAMERA.to_dict()) == CAMERA  # saved maps without the key
+
+
+@pytest.mark.parametrize(
+    "extra, distortion",
+    [
+        ({"distortion": [0.1, 0.2, 0.0, 0.0]}, (0.1, 0.2, 0.0, 0.0, 0.0)),  # Kalibr's radtan
+        ({"distortion": [0.1, 0.2, 0.0, 0.0], "distortion_model": "radtan"}, (0.1, 0.2, 0, 0, 0)),
+        ({"distortion": [0.0] * 5}, None),  # zeros: a plain pinhole
+        ({"distortion": []}, None),
+        (
+            {"distortion": [0.1, 0, 0, 0, 0, 0.2, 0, 0], "distortion_model": "rational_polynomial"},
+            (0.1, 0, 0, 0, 0, 0.2, 0, 0),
+        ),
+    ],
+)
+def test_distortion_layouts(tmp_path, extra, distortion):
+    path = tmp_path / "c.json"
+    path.write_text(json.dumps({**CAMERA.to_dict(), **extra}))
+    assert load_intrinsics(path).distortion == distortion
+
+
+@pytest.mark.parametrize(
+    "extra, problem",
+    [
+        ({"distortion": [0.1, 0.2]}, "plumb_bob distortion takes 4 to 5 coefficients, got 2"),
+        ({"distortion": "0.1 0.2"}, "'distortion' must be a list of numbers"),
+        ({"distortion": [0.1] * 5, "distortion_model": "equidistant"}, "'equidistant' is not"),
+        ({"distortion": [0.1, True, 0, 0, 0]}, "'distortion' must be a list of numbers"),
+    ],
+)
+def test_bad_distortion_names_the_file(tmp_path, extra, problem):
+    path = tmp_path / "bad.json"
+    path.write_text(json.dumps({**CAMERA.to_dict(), **extra}))
+    with pytest.raises(InputError) as info:
+        load_intrinsics(path)
+    assert str(path) in str(info.value) and problem in str(info.value)

@@ -297,12 +297,18 @@ def test_interpolation_is_exact_for_constant_motion():
         np.testing.assert_allclose(T, want, atol=1e-12)
 
 
-def test_interpolation_gives_none_outside_and_in_gaps():
+def test_interpolation_takes_the_nearest_sample_within_the_tolerance_else_none():
     sample_ns = np.array([0, 10, 20, 100, 110], dtype=np.int64)
     samples = np.array(constant_motion(sample_ns / 1e9))
-    got = interpolate_poses(sample_ns, samples, [-1, 5, 60, 95, 110, 111], 20)
-    assert [T is None for T in got] == [True, False, True, True, False, True]
-    np.testing.assert_array_equal(got[4], samples[4])
+    query = [-21, -1, 5, 60, 95, 110, 111, 131]
+    got = interpolate_poses(sample_ns, samples, query, 20)
+    # Interpolated between two close samples, else (at the ends, beside a gap) the nearest
+    # sample within the tolerance as the benchmark's tools associate, else nothing.
+    assert [T is None for T in got] == [True, False, False, True, False, False, False, True]
+    np.testing.assert_array_equal(got[1], samples[0])
+    np.testing.assert_array_equal(got[4], samples[3])
+    np.testing.assert_array_equal(got[5], samples[4])
+    np.testing.assert_array_equal(got[6], samples[4])
 
 
 def test_reader_interpolates_groundtruth_at_rgb_stamps(tmp_path):
@@ -344,7 +350,7 @@ def test_trajectory_file_round_trip_and_evo_style_parsing(tmp_path):
     table = np.loadtxt(path, comments="#")
     assert table.shape == (3, 8)
     first = path.read_text().splitlines()[1].split()
-    assert first[0] == "1305031102.175304"
+    assert first[0] == "1305031102.175304000"  # 9 decimals for every stamp
     assert all(len(v.lstrip("-").replace(".", "").lstrip("0")) >= 9 for v in first[1:4])
     # Overwrites atomically.
     write_tum_trajectory(path, stamps[:1], poses[:1])
@@ -356,8 +362,9 @@ def test_timestamps_are_parsed_without_float_drift():
     assert parse_timestamp_ns("1305031102.1753") == 1305031102175300000
     assert parse_timestamp_ns("0.000000001") == 1
     assert int(float("1305031102.175304") * 1e9) != 1305031102175304000  # what we avoid
-    assert format_timestamp(1305031102175304000) == "1305031102.175304"
-    assert format_timestamp(5) == "0.000000005"
+    assert format_timestamp(1305031102175304000) == "1305031102.175304000"
+    assert format_timestamp(1305031102175304000, 6) == "1305031102.175304"
+    assert format_timestamp(5) == format_timestamp(5, 6) == "0.000000005"
     with pytest.raises(ValueError):
         parse_timestamp_ns("nan")
 
@@ -447,9 +454,17 @@ def test_benchmark_layout_with_an_intrinsics_file(tmp_path):
 
 def test_missing_intrinsics_say_how_to_give_them(tmp_path):
     folder = make_benchmark_folder(tmp_path)
-    with pytest.raises(InputError, match="no camera intrinsics: put camera.json") as info:
+    with pytest.raises(InputError, match="no camera intrinsics: for the TUM benchmark") as info:
         TumSource(folder)
-    assert str(folder) in str(info.value)
+    message = str(info.value)
+    assert str(folder) in message and "\n" not in message
+    for option in ("--camera tum-fr1, tum-fr2 or tum-fr3", "--intrinsics FX", "--distortion"):
+        assert option in message
+    assert "(this looks like freiburg1: --camera tum-fr1)" in message
+    # The benchmark's lists name the bag they come from, whatever the folder is called.
+    renamed = folder.rename(tmp_path / "piece")
+    with pytest.raises(InputError, match=r"this looks like freiburg1: --camera tum-fr1"):
+        TumSource(renamed)
 
 
 def test_intrinsics_json_in_the_folder_is_used(tmp_path):
@@ -460,6 +475,93 @@ def test_intrinsics_json_in_the_folder_is_used(tmp_path):
         )
     )
     assert TumSource(folder).intrinsics == Intrinsics(500, 501, 32, 24, 64, 48)
+
+
+def test_named_camera_models_are_the_published_calibrations(tmp_path):
+    folder = make_benchmark_folder(tmp_path, size=(640, 480))
+    fr1 = TumSource(folder, ReadOptions(camera="tum-fr1"))
+    assert fr1.intrinsics == Intrinsics(
+        517.3, 516.5, 318.6, 255.3, 640, 480, (0.2624, -0.9531, -0.0054, 0.0026, 1.1633)
+    )
+    assert fr1.describe()["intrinsics_from"] == "camera model tum-fr1"
+    assert fr1[0].intrinsics.distortion == fr1.intrinsics.distortion
+    fr2 = TumSource(folder, ReadOptions(camera="tum-fr2")).intrinsics
+    assert (fr2.fx, fr2.fy, fr2.cx, fr2.cy) == (520.9, 521.0, 325.1, 249.7)
+    assert fr2.distortion == (0.2312, -0.7849, -0.0033, -0.0001, 0.9172)
+    fr3 = TumSource(folder, ReadOptions(camera="tum-fr3")).intrinsics
+    assert (fr3.fx, fr3.fy, fr3.cx, fr3.cy, fr3.distortion) == (535.4, 539.2, 320.1, 247.6, None)
+    # --distortion replaces the model's; zeros mean rectified images.
+    rectified = TumSource(folder, ReadOptions(camera="tum-fr1", distortion=(0.0,) * 5))
+    assert rectified.intrinsics == FREIBURG1
+    with pytest.raises(ConfigError, match="ReadOptions.camera = 'tum-fr4' is not one of"):
+        TumSource(folder, ReadOptions(camera="tum-fr4"))
+    # A camera.json in the folder is overridden by a named model.
+    (folder / "camera.json").write_text(json.dumps(SMALL.to_dict()))
+    assert TumSource(folder, ReadOptions(camera="tum-fr3")).intrinsics == fr3
+
+
+def test_colour_depth_offsets_are_the_paired_stamps_differences(tmp_path):
+    folder = make_benchmark_folder(tmp_path)
+    source = TumSource(folder, ReadOptions(intrinsics=Intrinsics(517.3, 516.5, 32, 24, 64, 48)))
+    # Pairs (rgb, depth): .175304/.160407, .211214/.226738, .275326/.262886.
+    assert source.rgb_depth_offsets_ns().tolist() == [-14_897_000, 15_524_000, -12_440_000]
+    offset = source.describe()["rgb_depth_offset"]
+    assert offset == {
+        "pairs": 3,
+        "median_ms": -12.44,
+        "min_ms": -14.897,
+        "max_ms": 15.524,
+        "max_abs_ms": 15.524,
+    }
+
+
+@pytest.mark.parametrize("start_ms, covered", [(17, 4), (25, 3)])
+def test_ground_truth_starting_after_the_first_frame(tmp_path, start_ms, covered):
+    """A copy of the benchmark whose groundtruth.txt starts 17 ms after the first frame:
+    within the benchmark's 20 ms the first frame takes the first sample; later, it has none."""
+    frames = make_frames(4)
+    for f in frames:
+        f.ground_truth = None
+    write_tum(tmp_path / "s", frames)
+    t0 = frames[0].timestamp_ns
+    sample_ns = np.arange(t0 + start_ms * 1_000_000, t0 + 400_000_000, 10_000_000)
+    poses = constant_motion((sample_ns - t0) / 1e9)
+    write_tum_trajectory_ns(tmp_path / "s" / "groundtruth.txt", sample_ns, poses)
+    source = TumSource(tmp_path / "s")
+    assert source.camera_pose_coverage() == covered == source.describe()["camera_poses"]
+    first = source[0].ground_truth.T_world_cam
+    if covered == 4:
+        np.testing.assert_allclose(first, poses[0], atol=1e-9)  # the first sample
+    else:
+        assert first is None
+    for frame in (source[i] for i in range(1, 4)):
+        (want,) = constant_motion(np.array([(frame.timestamp_ns - t0) / 1e9]))
+        np.testing.assert_allclose(frame.ground_truth.T_world_cam, want, atol=1e-9)
+
+
+def test_a_folder_without_groundtruth_has_no_coverage(tmp_path):
+    frames = make_frames(2)
+    for f in frames:
+        f.ground_truth = None
+    write_tum(tmp_path / "s", frames)
+    assert TumSource(tmp_path / "s").camera_pose_coverage() is None
+
+
+SHARED_PIECE = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "tum_fr1_rpy_240"
+
+
+@pytest.mark.skipif(not SHARED_PIECE.is_dir(), reason="../shared/data/tum_fr1_rpy_240 is absent")
+def test_the_shared_real_piece_reads_as_published():
+    """40 frames of freiburg1_rpy exactly as the benchmark publishes them (read in place)."""
+    with pytest.raises(InputError, match=r"this looks like freiburg1: --camera tum-fr1"):
+        TumSource(SHARED_PIECE)
+    source = TumSource(SHARED_PIECE, ReadOptions(camera="tum-fr1"))
+    assert len(source) == 40 and source.camera_pose_coverage() == 40
+    offset = source.describe()["rgb_depth_offset"]
+    assert 7.0 < offset["min_ms"] and offset["max_ms"] < 15.0 and 12 < offset["median_ms"] < 13
+    frame = source[0]
+    assert frame.rgb.shape == (480, 640, 3) and frame.intrinsics.distortion is not None
+    assert 0.7 < frame.valid_depth_fraction() < 0.9
 
 
 # --------------------------------------------------------------------------- reader errors
