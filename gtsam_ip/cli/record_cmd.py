@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 from pathlib import Path
 
 from gtsam_ip.cli.common import add_write_options, check_output, progress, write_options
@@ -15,12 +16,22 @@ document (scene, seed, renderer, noise model, objects with their meshes).
 SCENE is a scene file (YAML, see docs/scenes.md) or the name of a shipped scene in
 datasets/scenes/ (one_object, two_objects, three_objects, four_objects,
 moving_camera, textureless_box, pybullet_meshes, row_of_four, cluster_four,
-cans_and_box, mixed_cluster_three).
+cans_and_box, mixed_cluster_three, arm_two_objects, arm_three_objects).
 
 A push scene renders the initial frame and one frame when the scene is at rest after
 each push (pusher out of view); --during-pushes adds frames during the pushes. A
 moving-camera scene renders its camera trajectory. --frames N caps a push scene at N
 frames and runs a trajectory back and forth to exactly N frames.
+
+Scenes with "pusher: arm" (arm_two_objects, arm_three_objects) simulate the Fetch:
+its arm pushes the objects (from the tuck pose out above the target, down behind it,
+along the push line, up and back; planned with IK and collision checks), and frames
+at rest are taken with the arm tucked, out of view. A push of a named object without
+a direction goes along the potential field of the other objects and the table's edge,
+its angle sampled around it (sigma 0.4 rad) from a generator seeded by the scene's
+push_seed, or by --push-seed. A push the planner refuses (out of reach, colliding)
+moves nothing and is logged. The recording carries /joint_states (every Fetch joint,
+per frame) and /tf; robot pixels are 65534 in the instance mask.
 
 The same scene, seed and renderer give the same frames, bit for bit. The EGL renderer
 is used where it loads, else TinyRenderer (about half a pixel apart); the one used is
@@ -48,6 +59,12 @@ def add_parser(sub) -> None:
     p.add_argument(
         "--during-pushes", action="store_true", help="also render frames during the pushes"
     )
+    p.add_argument(
+        "--push-seed",
+        type=int,
+        metavar="N",
+        help="seed of the arm's planned push angles (default: the scene's push_seed)",
+    )
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     add_write_options(p)
     p.set_defaults(func=run)
@@ -64,9 +81,15 @@ def run(args: argparse.Namespace) -> int:
 
     if args.frames is not None and args.frames < 1:
         raise InputError(None, f"--frames must be at least 1, got {args.frames}")
+    if args.push_seed is not None and args.push_seed < 0:
+        raise InputError(None, f"--push-seed must be at least 0, got {args.push_seed}")
     check_output(args.out, args.overwrite)
     fmt = args.format or detect_write_format(args.out)
     scene = load_scene(resolve_data_file(args.scene, SCENES_DIR, (".yaml", ".yml")))
+    if args.push_seed is not None:
+        if scene.pusher != "arm":
+            raise InputError(scene.source, "--push-seed needs a scene with pusher: arm")
+        scene = dataclasses.replace(scene, push_seed=args.push_seed)
     noise = NoiseConfig(enabled=not args.no_noise)
     with Recorder(
         scene,

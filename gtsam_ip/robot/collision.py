@@ -13,7 +13,7 @@ occupied leaves (``CollisionConfig.cloud_resolution_m`` wide) stand for the surf
 from __future__ import annotations
 
 import itertools
-from collections.abc import Iterable
+from collections.abc import Collection, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -256,13 +256,23 @@ class CollisionChecker:
         return self._geom_data
 
     def check(
-        self, q: np.ndarray, self_collision: bool = True, obstacles: bool = True
+        self,
+        q: np.ndarray,
+        self_collision: bool = True,
+        obstacles: bool = True,
+        ignore: Collection[str] = (),
     ) -> CollisionReport:
-        """Every pair in contact (closer than the configured margins) at configuration ``q``."""
+        """Every pair in contact (closer than the configured margins) at configuration ``q``;
+        the obstacles named in ``ignore`` are left out."""
         q = self.robot.check(q)
         gd = self._geometry_data()
         n_self, n_pairs = self._self_pairs, len(self._pair_names)
-        active = [self_collision] * n_self + [obstacles] * (n_pairs - n_self)
+        active = [self_collision] * n_self
+        if ignore:
+            names = self._pair_names
+            active += [obstacles and names[k][1] not in ignore for k in range(n_self, n_pairs)]
+        else:
+            active += [obstacles] * (n_pairs - n_self)
         if active != self._active:
             for k, on in enumerate(active):
                 if on:

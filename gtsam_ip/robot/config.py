@@ -1,4 +1,4 @@
-"""Configuration of the robot's inverse kinematics and collision checks.
+"""Configuration of the robot's inverse kinematics, collision checks, motions and pushes.
 
 The IK defaults were tuned on 1,000 random reachable tabletop targets per arm (Fetch, Panda,
 UR5, TIAGo; ``tools/bench_ik.py``); the tolerances are TRAC-IK's usual epsilon, so both
@@ -147,14 +147,203 @@ class CollisionConfig(ConfigSection):
 
 
 @dataclass(frozen=True)
+class MotionConfig(ConfigSection):
+    """Timing of arm motions (gtsam_ip.robot.trajectory): the URDF's velocity limits, scaled,
+    and acceleration limits the URDF does not give."""
+
+    velocity_scale: float = bounded(
+        1.0,
+        0.01,
+        1.0,
+        doc="Fraction of each joint's URDF velocity limit that joint moves may use.",
+    )
+    revolute_acceleration: float = bounded(
+        1.5,
+        0.01,
+        100.0,
+        doc="Acceleration limit of every revolute joint (rad/s^2); the URDF has none.",
+    )
+    prismatic_acceleration: float = bounded(
+        0.5,
+        0.001,
+        100.0,
+        doc="Acceleration limit of every prismatic joint (m/s^2): torso and fingers.",
+    )
+    tool_acceleration: float = bounded(
+        0.25,
+        0.001,
+        10.0,
+        doc="Acceleration of the tool point along Cartesian paths (descent, push line, "
+        "retract), m/s^2; the joints' own limits may lower it.",
+    )
+    vertical_speed: float = bounded(
+        0.15,
+        0.001,
+        2.0,
+        doc="Tool speed of the vertical descent to the pre-push pose and of the retract (m/s).",
+    )
+
+
+@dataclass(frozen=True)
+class PushConfig(ConfigSection):
+    """The push primitive (gtsam_ip.robot.push; method.md, "Pushing"): direction, geometry of
+    the hand's path, the checks that refuse or shorten a push."""
+
+    sigma_rad: float = bounded(
+        0.4,
+        0.0,
+        3.2,
+        doc="Standard deviation of the executed push angle around the potential field's "
+        "direction (rad): alpha ~ N(alpha_p, sigma^2), so that a clump is not pushed back "
+        "and forth. Paper: sigma_p = 0.4 rad.",
+    )
+    angle_attempts: int = bounded(
+        4,
+        1,
+        100,
+        doc="Draws of the push angle for one planned push: a refused angle (no reachable, "
+        "collision-free motion) is drawn again from the same distribution; 1 keeps the "
+        "paper's single draw.",
+    )
+    boundary_weight: float = bounded(
+        1.0,
+        0.0,
+        100.0,
+        doc="Weight of the repulsion from the closest point of the support plane's boundary, "
+        "relative to one segment centroid (each potential is weight / r).",
+    )
+    distance_m: float = bounded(
+        0.1,
+        0.005,
+        1.0,
+        doc="How far a planned push moves its target (m); the hand travels contact_gap_m "
+        "more, from the pre-push pose to the contact.",
+    )
+    speed_mps: float = bounded(
+        0.07,
+        0.001,
+        1.0,
+        doc="Tool speed along the push line (m/s); lowered if a joint's velocity limit needs it.",
+    )
+    height_m: float = bounded(
+        0.025,
+        0.0,
+        0.5,
+        doc="Height of the tool point above the support plane during the push line (m).",
+    )
+    tool_offset_m: float = bounded(
+        0.015,
+        -0.2,
+        0.2,
+        doc="The tool point: this far along gripper_link's x axis (the approach direction) "
+        "from its origin, between the closed finger pads (their ends are 0.025 m out).",
+    )
+    contact_gap_m: float = bounded(
+        0.01,
+        0.0,
+        0.2,
+        doc="Gap between the hand and the target at the pre-push pose (m), measured along the "
+        "push direction on the hand's and the target's shapes.",
+    )
+    approach_clearance_m: float = bounded(
+        0.05,
+        0.0,
+        1.0,
+        doc="The hand comes to the pre-push pose from above: its lowest point this high "
+        "above the tallest obstacle (m), then descends vertically.",
+    )
+    workspace_margin_m: float = bounded(
+        0.05,
+        0.0,
+        1.0,
+        doc="A push is shortened so that the target's footprint ends at least this far "
+        "inside the support plane's boundary (m).",
+    )
+    min_distance_m: float = bounded(
+        0.02,
+        0.0,
+        1.0,
+        doc="A push shortened below this (m) is refused instead (reason 'workspace').",
+    )
+    line_step_m: float = bounded(
+        0.01,
+        0.001,
+        0.1,
+        doc="Spacing of the IK waypoints along Cartesian paths (m): each is solved from the "
+        "previous one and collision-checked.",
+    )
+    max_joint_step_rad: float = bounded(
+        0.3,
+        0.01,
+        3.0,
+        doc="Largest joint change between consecutive Cartesian waypoints; more means the IK "
+        "jumped to another branch and the orientation candidate is dropped.",
+    )
+    collision_margin_m: float = bounded(
+        0.005,
+        0.0,
+        0.1,
+        doc="Clearance every planned configuration keeps from the support plane and the "
+        "objects (m).",
+    )
+    max_tilt_rad: float = bounded(
+        0.7,
+        0.0,
+        1.2,
+        doc="The hand points down; candidate orientations also tilt it by up to this from the "
+        "vertical (rad), leaning the wrist back along the push or towards the robot.",
+    )
+    tilt_steps: int = bounded(
+        2,
+        0,
+        10,
+        doc="Number of tilted candidate angles (evenly spaced up to max_tilt_rad) besides the "
+        "vertical one.",
+    )
+    transit_resolution_rad: float = bounded(
+        0.05,
+        0.001,
+        1.0,
+        doc="Joint moves between the rest pose and the path above the target are checked for "
+        "collisions at this joint-space spacing (largest joint change per check).",
+    )
+    via_height_m: float = bounded(
+        0.2,
+        0.0,
+        1.0,
+        doc="When the joint move from the rest pose collides, it goes through a via pose this "
+        "far above the pre-push pose (m).",
+    )
+    ik_time_budget_s: float = bounded(
+        0.002,
+        1e-4,
+        10.0,
+        doc="Time budget of each IK solve of the planner (IKConfig.time_budget_s for its "
+        "solves): reachable waypoints solve in well under a millisecond (seeded from their "
+        "neighbour), so the budget mostly bounds the cost of a refusal.",
+    )
+    ik_attempts: int = bounded(
+        3,
+        1,
+        100,
+        doc="IK solutions tried for the first pose of a candidate (from the rest pose, then "
+        "random seeds) until one is collision-free.",
+    )
+
+
+@dataclass(frozen=True)
 class RobotConfig(ConfigSection):
-    """Robot-side settings: inverse kinematics and collision checks."""
+    """Robot-side settings: inverse kinematics, collision checks, motion timing, pushing."""
 
     ik: IKConfig = field(default_factory=IKConfig)
     collision: CollisionConfig = field(default_factory=CollisionConfig)
+    motion: MotionConfig = field(default_factory=MotionConfig)
+    push: PushConfig = field(default_factory=PushConfig)
 
 
 #: The defaults, shared as default arguments (the sections are frozen).
 DEFAULT_IK_CONFIG = IKConfig()
 DEFAULT_COLLISION_CONFIG = CollisionConfig()
+DEFAULT_MOTION_CONFIG = MotionConfig()
+DEFAULT_PUSH_CONFIG = PushConfig()
 DEFAULT_ROBOT_CONFIG = RobotConfig()

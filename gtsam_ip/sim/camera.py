@@ -1,14 +1,16 @@
-"""The simulated Fetch head camera: head-chain kinematics and pybullet camera matrices.
+"""The simulated Fetch head camera: its pose from the robot model's head chain, and pybullet
+camera matrices.
 
-Frames follow the Fetch URDF (``/work/shared/reference/fetch_kinematics.md``):
-``base_link`` (x forward, y left, z up) -> torso_lift_link -> head_pan_link ->
-head_tilt_link -> head_camera_link -> head_camera_{rgb,depth}_frame -> the optical
-frame (z forward, x right, y down). Every URDF joint is ``T_origin(xyz, rpy)`` followed by
-the joint motion (rotation about, or translation along, its axis by ``q``).
+The camera pose is forward kinematics of ``robot/fetch/fetch.urdf`` with Pinocchio
+(:mod:`gtsam_ip.robot.kinematics`): ``base_link`` -> torso_lift_link -> head_pan_link ->
+head_tilt_link -> head_camera_link -> head_camera_{rgb,depth}_frame -> the optical frame
+(z forward, x right, y down). Only the torso lift and the two head joints move it. (Until the
+robot issue this module wrote the chain out by hand; tests/sim/head_reference.py keeps a copy
+of it, and tests/sim/test_camera.py checks that both agree for every shipped scene.)
 
-The kinematics are pure numpy. The rendering helpers turn a camera pose in the optical
-convention plus pinhole intrinsics into the column-major matrices ``p.getCameraImage``
-takes, and decode its depth and segmentation buffers. pybullet is imported lazily.
+The rendering helpers turn a camera pose in the optical convention plus pinhole intrinsics
+into the column-major matrices ``p.getCameraImage`` takes, and decode its depth and
+segmentation buffers. pybullet and Pinocchio are imported lazily.
 """
 
 from __future__ import annotations
@@ -25,51 +27,46 @@ from dataclasses import dataclass
 import numpy as np
 
 from gtsam_ip.errors import ConfigError
-from gtsam_ip.geometry import T_from_xyz_rpy, make_T
+from gtsam_ip.geometry import make_T
 from gtsam_ip.types import Intrinsics
 
 log = logging.getLogger(__name__)
 
-#: Position limits (lower, upper) of the head chain's joints, metres or radians (Fetch URDF).
-HEAD_JOINT_LIMITS: dict[str, tuple[float, float]] = {
-    "torso_lift_joint": (0.0, 0.38615),
-    "head_pan_joint": (-1.57, 1.57),
-    "head_tilt_joint": (-0.76, 1.45),
-}
+#: The joints that move the head camera relative to ``base_link``.
+HEAD_CHAIN_JOINTS = ("torso_lift_joint", "head_pan_joint", "head_tilt_joint")
 
 OPTICAL_FRAMES = ("head_camera_rgb_optical_frame", "head_camera_depth_optical_frame")
-
-# Joint origins (xyz) of the head chain; all origin rpy are zero except the optical joints.
-_TORSO_ORIGIN = (-0.086875, 0.0, 0.37743)
-_HEAD_PAN_ORIGIN = (0.053125, 0.0, 0.603001)
-_HEAD_TILT_ORIGIN = (0.14253, 0.0, 0.057999)
-_HEAD_CAMERA_ORIGIN = (0.055, 0.0, 0.0225)
-_SENSOR_FRAME_ORIGIN = {
-    "head_camera_rgb_optical_frame": (0.0, 0.02, 0.0),
-    "head_camera_depth_optical_frame": (0.0, 0.045, 0.0),
-}
-_OPTICAL_RPY = (-np.pi / 2, 0.0, -np.pi / 2)
 
 # OpenGL looks down -z with y up; the optical frame looks down +z with y down.
 _GL_FROM_OPTICAL = np.diag([1.0, -1.0, -1.0, 1.0])
 
 
-def _check_limit(joint: str, value: float) -> float:
-    lo, hi = HEAD_JOINT_LIMITS[joint]
+def head_joint_limits() -> dict[str, tuple[float, float]]:
+    """Position limits (lower, upper) of the head chain's joints from the Fetch URDF, metres
+    or radians."""
+    from gtsam_ip.robot.model import load_fetch
+
+    robot = load_fetch()
+    out = {}
+    for name in HEAD_CHAIN_JOINTS:
+        i = robot.joint_index(name)
+        out[name] = (float(robot.lower[i]), float(robot.upper[i]))
+    return out
+
+
+def __getattr__(name: str):
+    # HEAD_JOINT_LIMITS is read from the URDF on first use, not at import.
+    if name == "HEAD_JOINT_LIMITS":
+        return head_joint_limits()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def _check_limit(joint: str, value: float, limits: dict[str, tuple[float, float]]) -> float:
+    lo, hi = limits[joint]
     value = float(value)
     if not np.isfinite(value) or value < lo or value > hi:
         raise ConfigError(f"{joint} = {value!r} is outside its limits [{lo}, {hi}]")
     return value
-
-
-def _rot_z(q: float) -> np.ndarray:
-    c, s = np.cos(q), np.sin(q)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def _rot_y(q: float) -> np.ndarray:
-    c, s = np.cos(q), np.sin(q)
-    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
 
 
 def T_base_cam(  # noqa: N802
@@ -78,35 +75,31 @@ def T_base_cam(  # noqa: N802
     head_tilt: float,
     optical_frame: str = "head_camera_rgb_optical_frame",
 ) -> np.ndarray:
-    """``base_link`` -> ``optical_frame`` for the given torso lift (m) and head angles (rad).
+    """``base_link`` -> ``optical_frame`` for the given torso lift (m) and head angles (rad):
+    Pinocchio forward kinematics of the Fetch URDF.
 
     Raises ConfigError when a joint value is outside its URDF limits or the frame is unknown.
     """
-    if optical_frame not in _SENSOR_FRAME_ORIGIN:
+    if optical_frame not in OPTICAL_FRAMES:
         raise ConfigError(f"optical_frame = {optical_frame!r} is not one of {list(OPTICAL_FRAMES)}")
-    torso_lift = _check_limit("torso_lift_joint", torso_lift)
-    head_pan = _check_limit("head_pan_joint", head_pan)
-    head_tilt = _check_limit("head_tilt_joint", head_tilt)
+    from gtsam_ip.robot.kinematics import Kinematics
+    from gtsam_ip.robot.model import load_fetch
 
-    T_base_torso = make_T(t=_TORSO_ORIGIN) @ make_T(t=(0.0, 0.0, torso_lift))  # prismatic z
-    T_torso_pan = make_T(t=_HEAD_PAN_ORIGIN) @ make_T(R=_rot_z(head_pan))  # revolute z
-    T_pan_tilt = make_T(t=_HEAD_TILT_ORIGIN) @ make_T(R=_rot_y(head_tilt))  # revolute y
-    T_tilt_camlink = make_T(t=_HEAD_CAMERA_ORIGIN)
-    T_camlink_sensor = make_T(t=_SENSOR_FRAME_ORIGIN[optical_frame])
-    T_sensor_optical = T_from_xyz_rpy((0.0, 0.0, 0.0), _OPTICAL_RPY)
-    return (
-        T_base_torso
-        @ T_torso_pan
-        @ T_pan_tilt
-        @ T_tilt_camlink
-        @ T_camlink_sensor
-        @ (T_sensor_optical)
-    )
+    limits = head_joint_limits()
+    values = {
+        "torso_lift_joint": _check_limit("torso_lift_joint", torso_lift, limits),
+        "head_pan_joint": _check_limit("head_pan_joint", head_pan, limits),
+        "head_tilt_joint": _check_limit("head_tilt_joint", head_tilt, limits),
+    }
+    robot = load_fetch()
+    return Kinematics(robot).T_base_frame(robot.configuration(values), optical_frame)
 
 
 def T_world_base(x: float, y: float, yaw: float) -> np.ndarray:  # noqa: N802
     """``world`` -> ``base_link`` for a base standing on the floor (z = 0) at (x, y, yaw)."""
-    return make_T(_rot_z(float(yaw)), (float(x), float(y), 0.0))
+    c, s = np.cos(float(yaw)), np.sin(float(yaw))
+    R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    return make_T(R, (float(x), float(y), 0.0))
 
 
 # ----------------------------------------------------------------------------- rendering

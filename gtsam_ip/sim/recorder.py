@@ -2,10 +2,12 @@
 
 Frame count (known before recording, :attr:`Recorder.num_frames`):
 
-- a push scene renders the initial frame, then one frame after each push (at rest, finger
-  out of view), plus, with during-push rendering, a frame every
-  ``render.during_push_interval_s`` of each push's motion (finger in view). ``max_frames``
-  caps the count (the script stops early).
+- a push scene renders the initial frame, then one frame after each push (at rest, the
+  finger parked or the arm tucked, out of view), plus, with during-push rendering, a frame
+  every ``render.during_push_interval_s`` of each push's straight-line motion (the pusher in
+  view; for the arm, of the push line at the push's nominal distance and speed: a shorter
+  line holds its end until the last of them, a refused push renders them with nothing
+  moving). ``max_frames`` caps the count (the script stops early).
 - a camera-trajectory scene renders every pose of its trajectory (the waypoints and the
   interpolated poses between them). ``max_frames`` sets the count to exactly that many: the
   trajectory is cut, or run back and forth (ping-pong), so that the motion between
@@ -21,13 +23,14 @@ import logging
 import math
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from gtsam_ip.errors import ConfigError
 from gtsam_ip.geometry import pose_delta
+from gtsam_ip.sim.actuators import FetchArm
 from gtsam_ip.sim.noise import NoiseConfig
 from gtsam_ip.sim.scene import (
     DEFAULT_TRAJECTORY_RATE_HZ,
@@ -38,6 +41,9 @@ from gtsam_ip.sim.scene import (
 )
 from gtsam_ip.sim.world import World, WorldConfig, push_render_steps
 from gtsam_ip.types import DEFAULT_FRAME_ID, RGBDFrame, SequenceGroundTruth
+
+if TYPE_CHECKING:
+    from gtsam_ip.robot.config import RobotConfig
 
 log = logging.getLogger(__name__)
 
@@ -82,8 +88,9 @@ class Recorder:
 
     ``noise`` defaults to ``NoiseConfig()`` (sensor noise on); ``render_during_pushes`` None
     takes the scene's ``render.during_pushes``; ``max_frames`` caps or sets the frame count
-    (module docstring). :meth:`ground_truth` is available at once; :meth:`frames` runs the
-    script and can be iterated once.
+    (module docstring); ``robot_config`` sets the arm's planner (``pusher: arm`` scenes).
+    :meth:`ground_truth` is available at once; :meth:`frames` runs the script and can be
+    iterated once.
     """
 
     def __init__(
@@ -96,6 +103,7 @@ class Recorder:
         max_frames: int | None = None,
         *,
         world_config: WorldConfig | None = None,
+        robot_config: RobotConfig | None = None,
     ):
         if not isinstance(scene, Scene):
             scene = load_scene(scene)
@@ -109,7 +117,12 @@ class Recorder:
         )
         self.max_frames = max_frames
         self._world = World(
-            scene, renderer=renderer, seed=self.seed, noise=self.noise, config=world_config
+            scene,
+            renderer=renderer,
+            seed=self.seed,
+            noise=self.noise,
+            config=world_config,
+            robot_config=robot_config,
         )
         self.renderer = self._world.renderer
         self._started = False
@@ -152,7 +165,19 @@ class Recorder:
             "render_during_pushes": self.render_during_pushes,
             "world": self._world.config.to_dict(),
         }
-        if scene.robot is not None:
+        arm = self._world.actuator
+        if isinstance(arm, FetchArm):
+            # The simulated Fetch: every joint at rest (arm tucked); each frame's ground
+            # truth carries the joints at that frame.
+            doc["robot"] = {
+                "joint_names": list(arm.robot.joint_names),
+                "positions": arm.q_rest.tolist(),
+                "T_base_cam": scene.robot.T_base_cam().tolist(),
+                "T_world_base": arm.T_world_base.tolist(),
+                "pusher": "arm",
+                "config": arm.robot_config.to_dict(),
+            }
+        elif scene.robot is not None:
             doc["robot"] = {
                 "joint_names": list(ROBOT_JOINT_NAMES),
                 "positions": list(scene.robot.joint_positions),

@@ -36,6 +36,8 @@ PYBULLET_DATA_PREFIX = "pybullet_data:"
 
 OBJECT_KINDS = ("box", "cylinder", "sphere", "mesh")
 TEXTURE_TYPES = ("procedural", "image", "mesh", "none")
+#: What pushes the objects: the floating finger (default) or the Fetch's arm.
+PUSHERS = ("finger", "arm")
 
 #: Joint names of the head chain, in the order of :attr:`RobotSpec.joint_positions`.
 ROBOT_JOINT_NAMES = ("torso_lift_joint", "head_pan_joint", "head_tilt_joint")
@@ -207,7 +209,8 @@ class RobotSpec:
         return (self.torso_lift, self.head_pan, self.head_tilt)
 
     def T_base_cam(self) -> np.ndarray:  # noqa: N802
-        """base_link -> head_camera_rgb_optical_frame (Fetch head-chain kinematics)."""
+        """base_link -> head_camera_rgb_optical_frame (Pinocchio forward kinematics of the
+        Fetch URDF's head chain)."""
         from gtsam_ip.sim import camera
 
         return camera.T_base_cam(self.torso_lift, self.head_pan, self.head_tilt)
@@ -309,6 +312,29 @@ class PushSpec:
 
 
 @dataclass(frozen=True)
+class ObjectPushSpec:
+    """An arm push of a named object: the hand comes down behind the object's centroid
+    (clear of every object) and pushes it ``distance`` metres along ``direction_deg``, or,
+    with ``direction_deg`` None, along the push planner's potential-field direction with the
+    angle sampled around it (gtsam_ip.robot.push). ``height``: the tool point above the
+    table; ``rotation_deg``: the hand turns this much about the object during the push."""
+
+    object: str
+    distance: float
+    direction_deg: float | None = None
+    speed: float = DEFAULT_PUSH_SPEED
+    height: float = DEFAULT_PUSH_HEIGHT
+    rotation_deg: float = 0.0
+
+    def to_dict(self) -> dict[str, Any]:
+        d: dict[str, Any] = {"object": self.object, "distance": self.distance}
+        if self.direction_deg is not None:
+            d["direction_deg"] = self.direction_deg
+        d.update(speed=self.speed, height=self.height, rotation_deg=self.rotation_deg)
+        return d
+
+
+@dataclass(frozen=True)
 class RenderSpec:
     """When frames are rendered and how they are stamped.
 
@@ -347,9 +373,11 @@ class Scene:
     robot: RobotSpec | None = None
     camera: CameraPoseSpec | None = None
     camera_trajectory: TrajectorySpec | None = None
-    pushes: tuple[PushSpec, ...] = ()
+    pushes: tuple[PushSpec | ObjectPushSpec, ...] = ()
     render: RenderSpec = field(default_factory=RenderSpec)
     source: Path | None = field(default=None, compare=False)
+    pusher: str = "finger"
+    push_seed: int = 0
 
     @property
     def intrinsics(self) -> Intrinsics:
@@ -398,6 +426,9 @@ class Scene:
             d["camera"] = self.camera.to_dict()
         if self.camera_trajectory is not None:
             d["camera_trajectory"] = self.camera_trajectory.to_dict()
+        if self.pusher != "finger":
+            d["pusher"] = self.pusher
+            d["push_seed"] = self.push_seed
         d["pushes"] = [p.to_dict() for p in self.pushes]
         d["render"] = self.render.to_dict()
         return d
@@ -693,15 +724,16 @@ def _parse_robot(f: _Fields) -> RobotSpec:
     )
     base.done()
     f.done()
-    from gtsam_ip.sim.camera import HEAD_JOINT_LIMITS
+    from gtsam_ip.sim.camera import head_joint_limits
 
+    limits = head_joint_limits()
     for key, joint, value in zip(
         ("torso_lift", "head_pan", "head_tilt"),
         ROBOT_JOINT_NAMES,
         robot.joint_positions,
         strict=True,
     ):
-        lo, hi = HEAD_JOINT_LIMITS[joint]
+        lo, hi = limits[joint]
         if not lo <= value <= hi:
             raise f.error(key, f"{value!r} is outside the limits of {joint} [{lo}, {hi}]")
     try:
@@ -738,7 +770,23 @@ def _parse_trajectory(f: _Fields) -> TrajectorySpec:
     return TrajectorySpec(waypoints, frames, step_m, step_deg)
 
 
-def _parse_push(f: _Fields) -> PushSpec:
+def _parse_push(f: _Fields, pusher: str, names: dict[str, int]) -> PushSpec | ObjectPushSpec:
+    if f.has("object"):
+        if pusher != "arm":
+            raise f.error("object", "a push of a named object needs pusher: arm")
+        name = f.get("object", _string)
+        if name not in names:
+            raise f.error("object", f"no object named {name!r} (objects: {', '.join(names)})")
+        obj_push = ObjectPushSpec(
+            object=name,
+            distance=f.get("distance", _number(0.0, 2.0, lo_open=True)),
+            direction_deg=f.get("direction_deg", _number(-360.0, 360.0), None),
+            speed=f.get("speed", _number(0.0, 1.0, lo_open=True), DEFAULT_PUSH_SPEED),
+            height=f.get("height", _number(0.0, 0.5, lo_open=True), DEFAULT_PUSH_HEIGHT),
+            rotation_deg=f.get("rotation_deg", _number(-45.0, 45.0), 0.0),
+        )
+        f.done()
+        return obj_push
     push = PushSpec(
         start=f.get("start", _vector(2)),
         direction_deg=f.get("direction_deg", _number(-360.0, 360.0)),
@@ -791,11 +839,16 @@ def _parse_scene(data: Any, source: Path | None) -> Scene:
     trajectory = (
         _parse_trajectory(top.sub("camera_trajectory")) if top.has("camera_trajectory") else None
     )
+    pusher = top.get("pusher", _choice(PUSHERS), "finger")
+    if pusher == "arm" and robot is None:
+        raise top.error("pusher", "the arm needs the robot: give robot (its base pose and head)")
+    push_seed = top.get("push_seed", _integer(0), 0)
     raw_pushes = top.get("pushes", lambda v: v, [])
     if not isinstance(raw_pushes, list):
         raise top.error("pushes", f"expected a list of pushes, got {_describe(raw_pushes)}")
     pushes = tuple(
-        _parse_push(_Fields(p, f"pushes[{i}]", source)) for i, p in enumerate(raw_pushes)
+        _parse_push(_Fields(p, f"pushes[{i}]", source), pusher, seen)
+        for i, p in enumerate(raw_pushes)
     )
     if pushes and trajectory is not None:
         raise top.error("pushes", "a camera_trajectory scene is static: it takes no pushes")
@@ -804,7 +857,18 @@ def _parse_scene(data: Any, source: Path | None) -> Scene:
     top.read.append("render")
     top.done()
     scene = Scene(
-        name, description, table, objects, robot, camera, trajectory, pushes, render, source
+        name,
+        description,
+        table,
+        objects,
+        robot,
+        camera,
+        trajectory,
+        pushes,
+        render,
+        source,
+        pusher=pusher,
+        push_seed=push_seed,
     )
     _check_geometry(scene, top)
     return scene
@@ -829,6 +893,8 @@ def _check_geometry(scene: Scene, top: _Fields) -> None:
                 f"y {lo[1]:.3f}..{hi[1]:.3f}; the table top spans x +-{hx:.3f}, y +-{hy:.3f}",
             )
     for i, push in enumerate(scene.pushes):
+        if not isinstance(push, PushSpec):
+            continue
         x, y = push.start
         if abs(x) > hx or abs(y) > hy:
             raise top.error(f"pushes[{i}].start", f"({x}, {y}) is off the table")

@@ -1,17 +1,22 @@
-"""The pybullet world of a scene: table, objects, a pusher finger, settling, pushing, rendering.
+"""The pybullet world of a scene: table, objects, the pusher (a finger or the Fetch's arm),
+settling, pushing, rendering.
 
 One :class:`World` owns one pybullet DIRECT client and a temporary folder for the OBJ and PNG
 files it writes; :meth:`World.close` (or ``with``) disconnects and removes both. The world
 frame is the scene's table frame (origin at the centre of the table top, z up).
 
 Determinism: a fixed time step and solver iteration count, deterministic overlapping pairs,
-textures and bodies created in a fixed order, noise drawn from a Generator seeded by ``seed``:
-the same scene, seed and renderer give the same frames bit for bit.
+textures and bodies created in a fixed order, noise drawn from a Generator seeded by ``seed``,
+planned push angles from one seeded by the scene's ``push_seed``: the same scene, seed and
+renderer give the same frames bit for bit.
 
-Pushes follow api_notes: a finger (vertical cylinder) held by a fixed constraint whose target
-moves along a straight line at the push speed each step (``changeConstraint`` with a bounded
-force) slides objects realistically; a teleported kinematic pusher would penetrate. The
-finger is parked far beyond the far clip plane whenever it is not pushing.
+The step-wise API, for scripts and a closed loop alike, one action at a time: :meth:`push`
+(a scene push spec or a ready :class:`~gtsam_ip.robot.push.PushPlan`), :meth:`plan_push`,
+:meth:`move_arm`, :meth:`tuck`, :meth:`set_gripper`, :meth:`grasp`, :meth:`step`,
+:meth:`settle` and :meth:`render` (a frame now). The pusher is an
+:class:`~gtsam_ip.sim.actuators.Actuator` (the scene's ``pusher``): the finger, or the Fetch
+loaded from its URDF (its pixels are :data:`ROBOT_MASK_VALUE` in the instance mask, and every
+frame's ground truth carries its joint positions).
 """
 
 from __future__ import annotations
@@ -24,6 +29,7 @@ import threading
 import weakref
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -31,9 +37,37 @@ from gtsam_ip.config import ConfigSection, FieldValueError, bounded
 from gtsam_ip.errors import ConfigError, SceneError
 from gtsam_ip.geometry import T_from_xyz_quat, T_to_xyz_quat
 from gtsam_ip.sim import camera, meshes, textures
+from gtsam_ip.sim.actuators import (
+    FINGER_MASK_VALUE,
+    ROBOT_MASK_VALUE,
+    Actuator,
+    FetchArm,
+    Finger,
+    GraspResult,
+    PushResult,
+    push_steps,
+)
 from gtsam_ip.sim.noise import NoiseConfig, SensorNoise
-from gtsam_ip.sim.scene import ObjectSpec, PushSpec, Scene, TextureSpec
+from gtsam_ip.sim.scene import ObjectPushSpec, ObjectSpec, PushSpec, Scene, TextureSpec
 from gtsam_ip.types import DEFAULT_FRAME_ID, FrameGroundTruth, ObjectInfo, RGBDFrame
+
+if TYPE_CHECKING:
+    from gtsam_ip.robot.config import RobotConfig
+    from gtsam_ip.robot.push import PushPlan
+
+__all__ = [
+    "FINGER_MASK_VALUE",
+    "ROBOT_MASK_VALUE",
+    "RENDERERS",
+    "GraspResult",
+    "PushResult",
+    "SimFrameGroundTruth",
+    "World",
+    "WorldConfig",
+    "check_overlaps",
+    "push_render_steps",
+    "push_steps",
+]
 
 log = logging.getLogger(__name__)
 
@@ -94,6 +128,30 @@ class WorldConfig(ConfigSection):
     mesh_texture_px: int = bounded(
         1024, 16, 8192, doc="side of procedural textures on meshes with their own UVs (px)"
     )
+    arm_position_gain: float = bounded(
+        0.3,
+        0.001,
+        1.0,
+        doc="position gain of the Fetch's joint position controllers (pybullet's, per step)",
+    )
+    arm_velocity_gain: float = bounded(
+        1.0, 0.0, 10.0, doc="velocity gain of the Fetch's joint position controllers"
+    )
+    gripper_force_n: float = bounded(
+        60.0, 0.1, 1000.0, doc="force limit of each gripper finger's motor (N; the Fetch's 60 N)"
+    )
+    gripper_hold_s: float = bounded(
+        0.25, 0.0, 5.0, doc="the fingers keep pushing this long after their move (s)"
+    )
+    grasp_min_gap_m: float = bounded(
+        0.003,
+        0.0,
+        0.05,
+        doc="a closed grasp holds something when each finger stays this far open (m)",
+    )
+    robot_friction: float = bounded(
+        0.5, 0.0, 10.0, doc="lateral friction coefficient of every Fetch link"
+    )
     near_m: float = bounded(0.05, 0.001, 10.0, doc="near clip plane (m)")
     far_m: float = bounded(10.0, 0.1, 1000.0, doc="far clip plane (m); farther is background")
 
@@ -109,21 +167,16 @@ class WorldConfig(ConfigSection):
 
 
 @dataclass
-class PushResult:
-    """What a push did: frames rendered during it, whether it ran, and the time it took."""
+class SimFrameGroundTruth(FrameGroundTruth):
+    """A simulated frame's ground truth; with the Fetch simulated (``pusher: arm``) also its
+    joint positions at the frame (model joint names, radians or metres)."""
 
-    frames: list[RGBDFrame] = field(default_factory=list)
-    completed: bool = True
-    reason: str = ""
-    duration_s: float = 0.0
+    joint_positions: dict[str, float] = field(default_factory=dict)
 
 
-def push_steps(push: PushSpec, time_step_s: float) -> int:
-    """Physics steps of a push's straight-line motion."""
-    return max(1, round(push.distance / (push.speed * time_step_s)))
-
-
-def push_render_steps(push: PushSpec, interval_s: float, time_step_s: float) -> list[int]:
+def push_render_steps(
+    push: PushSpec | ObjectPushSpec, interval_s: float, time_step_s: float
+) -> list[int]:
     """Steps of a push's motion after which a during-push frame is rendered: every
     ``interval_s`` of motion, not at its end (the after-push frame follows anyway)."""
     every = max(1, round(interval_s / time_step_s))
@@ -134,7 +187,9 @@ class World:
     """A scene instantiated in pybullet, settled and ready to push and render.
 
     ``renderer``: ``"egl"`` (EGL plugin, fails if unavailable), ``"tiny"`` (TinyRenderer) or
-    ``"auto"`` (EGL when available). ``noise`` None renders clean images.
+    ``"auto"`` (EGL when available). ``noise`` None renders clean images. ``robot_config``
+    (default :data:`gtsam_ip.robot.config.DEFAULT_ROBOT_CONFIG`): the arm's IK, collision,
+    motion and push settings (``pusher: arm`` scenes).
     """
 
     def __init__(
@@ -144,6 +199,7 @@ class World:
         seed: int = 0,
         noise: NoiseConfig | None = None,
         config: WorldConfig | None = None,
+        robot_config: RobotConfig | None = None,
     ):
         p = camera.import_pybullet()
 
@@ -178,11 +234,15 @@ class World:
                 self._create_object(i, obj, texture_ids[i + 1])
                 for i, obj in enumerate(scene.objects)
             ]
-            self._pusher_id, self._pusher_cid = self._create_pusher()
+            self.push_rng = np.random.default_rng(scene.push_seed)
+            self.actuator: Actuator = self._create_actuator(robot_config)
             _raise_on_overlaps(
                 p, self.client, scene, self.object_ids, self.config.overlap_tolerance_m
             )
-            lut = np.full(max([self.table_id, self._pusher_id, *self.object_ids]) + 2, -1, np.int32)
+            bodies = [self.table_id, *self.actuator.bodies, *self.object_ids]
+            lut = np.full(max(bodies) + 2, -1, np.int32)
+            for body in self.actuator.bodies:
+                lut[body + 1] = self.actuator.mask_value
             for index, body in enumerate(self.object_ids):
                 lut[body + 1] = index
             self._mask_lut = lut
@@ -356,38 +416,43 @@ class World:
         self._apply_texture(body, texture_id, obj.texture)
         return body
 
-    def _create_pusher(self) -> tuple[int, int]:
-        p, c, cfg = self._p, self.client, self.config
-        col = p.createCollisionShape(
-            p.GEOM_CYLINDER,
-            radius=cfg.finger_radius_m,
-            height=cfg.finger_length_m,
-            physicsClientId=c,
-        )
-        vis = p.createVisualShape(
-            p.GEOM_CYLINDER,
-            radius=cfg.finger_radius_m,
-            length=cfg.finger_length_m,
-            rgbaColor=[0.2, 0.2, 0.22, 1],
-            physicsClientId=c,
-        )
-        park = self._park_position()
-        body = p.createMultiBody(cfg.finger_mass_kg, col, vis, park, physicsClientId=c)
-        p.changeDynamics(body, -1, lateralFriction=cfg.finger_friction, physicsClientId=c)
-        cid = p.createConstraint(
-            body, -1, -1, -1, p.JOINT_FIXED, [0, 0, 0], [0, 0, 0], park, physicsClientId=c
-        )
-        p.changeConstraint(cid, park, maxForce=cfg.finger_max_force_n, physicsClientId=c)
-        return body, cid
+    def _create_actuator(self, robot_config: RobotConfig | None) -> Actuator:
+        if self.scene.pusher == "arm":
+            from gtsam_ip.robot.config import DEFAULT_ROBOT_CONFIG
 
-    def _park_position(self) -> list[float]:
-        return [0.0, 0.0, self.config.park_distance_m]
+            arm = FetchArm(self, robot_config or DEFAULT_ROBOT_CONFIG)
+            self._check_robot_clear(arm.body)
+            return arm
+        return Finger(self)
+
+    def _check_robot_clear(self, body: int) -> None:
+        """SceneError when the robot at rest touches the table or an object."""
+        p, c = self._p, self.client
+        others = [("the table", self.table_id)]
+        names = self.object_names
+        others += [(f"object {n!r}", b) for n, b in zip(names, self.object_ids, strict=True)]
+        for name, other in others:
+            pts = p.getClosestPoints(body, other, 0.0, physicsClientId=c)
+            if pts:
+                link = pts[0][3]
+                link_name = (
+                    "base_link"
+                    if link < 0
+                    else p.getJointInfo(body, link, physicsClientId=c)[12].decode()
+                )
+                raise SceneError(
+                    self.scene.label,
+                    f"robot: the Fetch at rest ({link_name}) touches {name}; move robot.base "
+                    "away from the table",
+                )
 
     # ---------------------------------------------------------------------------- dynamics
 
-    def _step(self) -> None:
-        self._p.stepSimulation(physicsClientId=self.client)
-        self.sim_time_s += self.config.time_step_s
+    def step(self, n: int = 1) -> None:
+        """Advance the physics ``n`` fixed time steps (the actuator holds its commands)."""
+        for _ in range(n):
+            self._p.stepSimulation(physicsClientId=self.client)
+            self.sim_time_s += self.config.time_step_s
 
     def _check_fallen(self) -> None:
         for name, body in zip(self.object_names, self.object_ids, strict=True):
@@ -405,7 +470,7 @@ class World:
         hold = max(1, round(cfg.settle_hold_s / cfg.time_step_s))
         calm = 0
         for _ in range(max(1, round(cfg.settle_max_s / cfg.time_step_s))):
-            self._step()
+            self.step()
             moving = False
             for name, body in zip(self.object_names, self.object_ids, strict=True):
                 if name in self._fallen:
@@ -429,102 +494,81 @@ class World:
         )
         return False
 
-    def _set_finger(self, xyz: np.ndarray, teleport: bool = False) -> None:
-        p, c = self._p, self.client
-        pos = [float(v) for v in xyz]
-        if teleport:
-            p.resetBasePositionAndOrientation(self._pusher_id, pos, [0, 0, 0, 1], physicsClientId=c)
-            p.resetBaseVelocity(self._pusher_id, [0, 0, 0], [0, 0, 0], physicsClientId=c)
-        p.changeConstraint(
-            self._pusher_cid,
-            pos,
-            [0, 0, 0, 1],
-            maxForce=self.config.finger_max_force_n,
-            physicsClientId=c,
-        )
-
-    def _move_finger(
-        self,
-        a: np.ndarray,
-        b: np.ndarray,
-        n: int,
-        render_steps: set[int] | None = None,
-        T_world_cam: np.ndarray | None = None,  # noqa: N803
-    ) -> list[RGBDFrame]:
-        """Drive the finger's constraint target from ``a`` to ``b`` in ``n`` equal steps."""
-        frames = []
-        for k in range(1, n + 1):
-            self._set_finger(a + (b - a) * (k / n))
-            self._step()
-            if render_steps and k in render_steps:
-                frames.append(self.render(T_world_cam))
-        return frames
-
-    def _objects_top_z(self) -> float:
+    def objects_top_z(self) -> float:
+        """Height of the highest point of any object's bounding box above the table."""
         tops = [self._p.getAABB(b, physicsClientId=self.client)[1][2] for b in self.object_ids]
         return max(tops, default=0.0)
 
-    def _finger_blocked(self, xyz: np.ndarray) -> str | None:
-        """Name of an object the finger would penetrate at ``xyz``, if any."""
-        p, c = self._p, self.client
-        self._set_finger(xyz, teleport=True)
-        hit = None
-        for name, body in zip(self.object_names, self.object_ids, strict=True):
-            pts = p.getClosestPoints(self._pusher_id, body, 0.0, physicsClientId=c)
-            if any(pt[8] < -self.config.overlap_tolerance_m for pt in pts):
-                hit = name
-                break
-        return hit
+    # -------------------------------------------------------------------------- actions
+
+    @property
+    def pusher(self) -> str:
+        """``"finger"`` or ``"arm"``."""
+        return self.actuator.kind
 
     def push(
         self,
-        push: PushSpec,
+        push: PushSpec | ObjectPushSpec | PushPlan,
         render_steps: list[int] | tuple[int, ...] = (),
-        T_world_cam: np.ndarray | None = None,
-    ) -> PushResult:  # noqa: N803
-        """Execute a push, then park the finger and settle.
+        T_world_cam: np.ndarray | None = None,  # noqa: N803
+        *,
+        spec: PushSpec | ObjectPushSpec | None = None,
+    ) -> PushResult:
+        """Execute a push with the scene's pusher, then return out of view and settle.
 
-        The finger comes down at the push start, ``finger_clearance_m`` above the tallest
-        object, moves ``push.distance`` along the direction at ``push.speed``, lifts and is
-        parked. After each motion step listed in ``render_steps`` (see
+        ``push``: a scene push (the finger: a ``start`` push; the arm: either kind, planned
+        here from the world's state), or, with the arm, a :class:`PushPlan` from
+        :meth:`plan_push` or from :class:`~gtsam_ip.robot.push.PushPlanner` fed by anything
+        else (``spec``, when given, sets the nominal time of a refused plan). After each step
+        of the straight-line motion listed in ``render_steps`` (see
         :func:`push_render_steps`) a frame is rendered from ``T_world_cam`` (default: the
-        scene's camera) with the finger in view. A start inside an object skips the push
-        (logged, ``completed`` False).
+        scene's camera) with the pusher in view. A push that cannot start (the finger's
+        start inside an object) or that the planner refuses does not move anything
+        (``completed`` False, ``reason`` says why).
         """
-        cfg = self.config
-        t0 = self.sim_time_s
-        half = cfg.finger_length_m / 2
-        z_push = push.height
-        z_high = max(self._objects_top_z(), z_push) + cfg.finger_clearance_m + half
-        start = np.array([push.start[0], push.start[1], z_push])
-        end = np.array([*push.end, z_push])
-        blocked = self._finger_blocked(start)
-        if blocked is not None:
-            park = np.array(self._park_position())
-            self._set_finger(park, teleport=True)
-            reason = f"the push start {tuple(push.start)} is inside object {blocked!r}"
-            log.warning("%s: push skipped: %s", self.scene.label, reason)
-            # Let the push's time pass with the finger parked, so that the frames keep their
-            # count and their timestamps keep increasing.
-            frames = self._move_finger(
-                park, park, push_steps(push, cfg.time_step_s), set(render_steps), T_world_cam
-            )
-            return PushResult(
-                frames=frames, completed=False, reason=reason, duration_s=self.sim_time_s - t0
-            )
-        high_start = np.array([start[0], start[1], z_high])
-        self._set_finger(high_start, teleport=True)
-        vertical_steps = max(
-            1, round((z_high - z_push) / (cfg.finger_vertical_speed * cfg.time_step_s))
-        )
-        self._move_finger(high_start, start, vertical_steps)
-        frames = self._move_finger(
-            start, end, push_steps(push, cfg.time_step_s), set(render_steps), T_world_cam
-        )
-        self._move_finger(end, np.array([end[0], end[1], z_high]), vertical_steps)
-        self._set_finger(np.array(self._park_position()), teleport=True)
-        self.settle()
-        return PushResult(frames=frames, duration_s=self.sim_time_s - t0)
+        from gtsam_ip.robot.push import PushPlan
+
+        if isinstance(push, PushPlan):
+            if not isinstance(self.actuator, FetchArm):
+                raise ConfigError(f"{self.scene.label}: a planned push needs pusher: arm")
+            nominal = spec or ObjectPushSpec("", max(push.distance_m, 1e-3), speed=push.speed_mps)
+            return self.actuator.push(nominal, render_steps, T_world_cam, plan=push)
+        return self.actuator.push(push, render_steps, T_world_cam)
+
+    def plan_push(self, push: PushSpec | ObjectPushSpec) -> PushPlan:
+        """The arm's plan for a scene push from the current state (nothing moves); planned
+        angles draw from the world's push generator."""
+        if not isinstance(self.actuator, FetchArm):
+            raise ConfigError(f"{self.scene.label}: planning a push needs pusher: arm")
+        return self.actuator.plan(push, self.push_rng)
+
+    def move_arm(self, q: np.ndarray) -> float:
+        """Drive the arm to the full joint configuration ``q`` (model joint order) along a
+        timed joint-space line; return the simulated time it took."""
+        return self.actuator.move(q)
+
+    def tuck(self) -> float:
+        """Bring the arm back to its rest (tuck) pose through the untucked pose; return the
+        simulated time."""
+        if not isinstance(self.actuator, FetchArm):
+            raise ConfigError(f"{self.scene.label}: the finger has no tuck pose")
+        arm = self.actuator
+        return arm.move(arm.planner.q_untucked(arm.q())) + arm.move(arm.q_rest)
+
+    def set_gripper(self, opening_m: float) -> float:
+        """Open (each finger ``opening_m`` from the centre, at most 0.05) or close (0) the
+        gripper under ``WorldConfig.gripper_force_n``; return the opening reached."""
+        return self.actuator.set_gripper(opening_m)
+
+    def grasp(self, T_world_gripper: np.ndarray, **kwargs) -> GraspResult:  # noqa: N803
+        """Grasp at ``T_world_gripper`` (gripper_link's pose; its x axis the approach): open,
+        come in from ``approach_m`` back along x, close under the force limit, lift
+        ``lift_m``. The arm stays there holding; :meth:`set_gripper` releases."""
+        return self.actuator.grasp(np.asarray(T_world_gripper, dtype=np.float64), **kwargs)
+
+    def joint_positions(self) -> dict[str, float]:
+        """The robot's joint positions (empty with the finger)."""
+        return self.actuator.joint_positions()
 
     # ----------------------------------------------------------------------- ground truth
 
@@ -559,9 +603,21 @@ class World:
         pts = self._p.getClosestPoints(a, b, max_m, physicsClientId=self.client)
         return min((pt[8] for pt in pts), default=max_m)
 
+    def object_box(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """``(T_world_box, size)``: the object's bounding box (of its visual mesh, in its own
+        frame) posed in the world."""
+        index = self.scene.object_index(name)
+        vertices = self.geometries[index].visual.vertices
+        lo, hi = vertices.min(axis=0), vertices.max(axis=0)
+        T_obj_box = np.eye(4)
+        T_obj_box[:3, 3] = (lo + hi) / 2
+        return self.object_pose(name) @ T_obj_box, hi - lo
+
     def finger_position(self) -> np.ndarray:
-        xyz, _ = self._p.getBasePositionAndOrientation(self._pusher_id, physicsClientId=self.client)
-        return np.array(xyz)
+        """Where the finger is (finger scenes)."""
+        if not isinstance(self.actuator, Finger):
+            raise ConfigError(f"{self.scene.label}: the pusher is the arm, not the finger")
+        return self.actuator.position()
 
     # --------------------------------------------------------------------------- rendering
 
@@ -574,8 +630,9 @@ class World:
         """Render the camera at ``T_world_cam`` (default: the scene's camera).
 
         Returns the frame with noise applied (when the world has a noise model) and its
-        ground truth: the camera pose, every object's pose and the instance mask (object
-        index per pixel; -1 for table, finger and background). ``timestamp_ns`` defaults to
+        ground truth: the camera pose, every object's pose, the instance mask (object index
+        per pixel; -1 for table, finger and background, :data:`ROBOT_MASK_VALUE` (65534)
+        for the Fetch) and, with the Fetch, its joint positions. ``timestamp_ns`` defaults to
         the simulated time.
         """
         T = self.scene.T_world_cam() if T_world_cam is None else np.asarray(T_world_cam, float)
@@ -590,9 +647,17 @@ class World:
             rgb = self._noise.apply_rgb(rgb, self._rng)
         if timestamp_ns is None:
             timestamp_ns = round(self.sim_time_s * 1e9)
-        truth = FrameGroundTruth(
-            T_world_cam=T.copy(), T_world_obj=self.object_poses(), instance_mask=mask
-        )
+        if isinstance(self.actuator, FetchArm):
+            truth: FrameGroundTruth = SimFrameGroundTruth(
+                T_world_cam=T.copy(),
+                T_world_obj=self.object_poses(),
+                instance_mask=mask,
+                joint_positions=self.actuator.joint_positions(),
+            )
+        else:
+            truth = FrameGroundTruth(
+                T_world_cam=T.copy(), T_world_obj=self.object_poses(), instance_mask=mask
+            )
         return RGBDFrame(
             rgb=rgb,
             depth=depth,

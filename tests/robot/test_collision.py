@@ -117,6 +117,9 @@ def test_the_arm_through_the_table(robot, checker):
     assert not report.self_pairs
     assert report.obstacles() == {"table"}
     assert not checker.check(q, obstacles=False)
+    # Obstacles left out by name (the push planner lets the hand touch its target).
+    assert not checker.check(q, ignore=("table",)).obstacle_pairs
+    assert checker.check(q, ignore=("something else",)).obstacles() == {"table"}
     checker.remove("table")
     assert not checker.check(q)
 

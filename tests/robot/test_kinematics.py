@@ -1,5 +1,5 @@
 """Pinocchio forward kinematics against pybullet's link frames; Jacobians against finite
-differences; the head camera against the simulator's head kinematics."""
+differences; the head camera against the simulator's former hand-written head chain."""
 
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ from gtsam_ip.robot.model import (
     FETCH_URDF,
     load_fetch,
 )
-from gtsam_ip.sim.camera import T_base_cam
+from tests.sim.head_reference import hand_written_T_base_cam
 
 
 @pytest.fixture(scope="module")
@@ -117,5 +117,7 @@ def test_head_camera_agrees_with_the_simulator(robot, kin):
         )
         for frame in (FETCH_CAMERA_FRAME, FETCH_DEPTH_CAMERA_FRAME):
             np.testing.assert_allclose(
-                kin.T_base_frame(q, frame), T_base_cam(torso, pan, tilt, frame), atol=1e-12
+                kin.T_base_frame(q, frame),
+                hand_written_T_base_cam(torso, pan, tilt, frame),
+                atol=1e-12,
             )

@@ -1,5 +1,6 @@
-"""Head-camera kinematics against hand values and pybullet's URDF loader; camera matrices
-against real pybullet renders of boxes at known poses."""
+"""Head-camera kinematics (Pinocchio on the Fetch URDF) against hand values, the former
+hand-written head chain and pybullet's URDF loader; camera matrices against real pybullet
+renders of boxes at known poses."""
 
 from __future__ import annotations
 
@@ -15,8 +16,11 @@ from scipy.spatial.transform import Rotation
 
 from gtsam_ip.errors import ConfigError
 from gtsam_ip.geometry import R_to_quat_xyzw, inv_T, make_T, quat_xyzw_to_R, transform_points
+from gtsam_ip.paths import SCENES_DIR
 from gtsam_ip.sim import camera
+from gtsam_ip.sim.scene import load_scene
 from gtsam_ip.types import FETCH_HEAD_CAMERA
+from tests.sim.head_reference import hand_written_T_base_cam
 
 NEAR, FAR = 0.05, 10.0
 
@@ -189,6 +193,32 @@ def test_forward_kinematics_agrees_with_pybullet_urdf(tmp_path):
                 np.testing.assert_allclose(T, T_pb, atol=1e-6)
     finally:
         p.disconnect(cid)
+
+
+def test_head_camera_from_pinocchio_agrees_with_the_old_kinematics_for_every_scene():
+    """The camera pose now comes from Pinocchio forward kinematics of the URDF; the former
+    hand-written head chain (tests/sim/head_reference.py) gives the same poses, for every
+    shipped scene that poses its camera with the robot and at random head configurations."""
+    scenes = [load_scene(path) for path in sorted(SCENES_DIR.glob("*.yaml"))]
+    robots = [s for s in scenes if s.robot is not None]
+    assert len(robots) >= 10 and any(s.pusher == "arm" for s in robots)
+    for scene in robots:
+        r = scene.robot
+        for frame in camera.OPTICAL_FRAMES:
+            reference = hand_written_T_base_cam(r.torso_lift, r.head_pan, r.head_tilt, frame)
+            T = camera.T_base_cam(r.torso_lift, r.head_pan, r.head_tilt, frame)
+            np.testing.assert_allclose(T, reference, atol=1e-12, err_msg=scene.name)
+        np.testing.assert_allclose(
+            scene.T_world_cam(),
+            r.T_world_base(scene.table.height)
+            @ hand_written_T_base_cam(r.torso_lift, r.head_pan, r.head_tilt),
+            atol=1e-12,
+        )
+    rng = np.random.default_rng(3)
+    limits = camera.head_joint_limits()
+    for _ in range(50):
+        q = [rng.uniform(*limits[j]) for j in camera.HEAD_CHAIN_JOINTS]
+        np.testing.assert_allclose(camera.T_base_cam(*q), hand_written_T_base_cam(*q), atol=1e-12)
 
 
 def test_joint_limits_are_enforced():

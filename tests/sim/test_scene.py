@@ -16,7 +16,7 @@ from gtsam_ip.errors import SceneError
 from gtsam_ip.geometry import inv_T
 from gtsam_ip.paths import SCENES_DIR
 from gtsam_ip.sim import camera
-from gtsam_ip.sim.scene import Scene, load_scene, look_at_pose
+from gtsam_ip.sim.scene import ObjectPushSpec, PushSpec, Scene, load_scene, look_at_pose
 from gtsam_ip.sim.world import check_overlaps
 
 SHIPPED = sorted(SCENES_DIR.glob("*.yaml"))
@@ -159,6 +159,56 @@ def test_exponent_numbers_without_dot_are_numbers(tmp_path):
 )
 def test_invalid_scenes(tmp_path, mutate, fragments):
     data = copy.deepcopy(base_scene())
+    mutate(data)
+    expect_error(tmp_path, data, *fragments)
+
+
+def arm_scene() -> dict:
+    """base_scene pushed by the Fetch's arm: a scripted start push, an object push with a
+    direction, and a planned one."""
+    data = copy.deepcopy(base_scene())
+    data.update(pusher="arm", push_seed=4)
+    data["pushes"] += [
+        {"object": "a", "direction_deg": 0, "distance": 0.06},
+        {"object": "b", "distance": 0.05, "rotation_deg": 8},
+    ]
+    return data
+
+
+def test_arm_scene_schema_and_round_trip(tmp_path):
+    scene = load_scene(write(tmp_path, arm_scene()))
+    assert scene.pusher == "arm" and scene.push_seed == 4
+    start, scripted, planned = scene.pushes
+    assert isinstance(start, PushSpec) and start.start == (-0.06, 0.0)
+    assert isinstance(scripted, ObjectPushSpec) and scripted.direction_deg == 0.0
+    assert planned.direction_deg is None and planned.rotation_deg == 8.0
+    assert planned.speed == pytest.approx(0.07) and planned.height == pytest.approx(0.025)
+    d = scene.to_dict()
+    assert d["pusher"] == "arm" and d["push_seed"] == 4 and "direction_deg" not in d["pushes"][2]
+    assert Scene.from_dict(json.loads(json.dumps(d)), scene.source) == scene
+    # A finger scene's document is as before: no pusher keys.
+    finger = load_scene(write(tmp_path, base_scene(), "finger.yaml"))
+    assert finger.pusher == "finger" and "pusher" not in finger.to_dict()
+
+
+@pytest.mark.parametrize(
+    "mutate, fragments",
+    [
+        (lambda d: d.update(pusher="hand"), ["pusher", "'hand' is not one of finger, arm"]),
+        (lambda d: d.update(push_seed=-1), ["push_seed", "at least 0"]),
+        (lambda d: d.update(pusher="finger"), ["pushes[1].object", "needs pusher: arm"]),
+        (lambda d: d["pushes"][1].update(object="c"), ["pushes[1].object", "no object named 'c'"]),
+        (lambda d: d["pushes"][1].pop("distance"), ["pushes[1].distance", "missing"]),
+        (lambda d: d["pushes"][2].update(rotation_deg=60), ["pushes[2].rotation_deg", "45"]),
+        (lambda d: d["pushes"][2].update(start=[0, 0]), ["pushes[2].start", "unknown key"]),
+        (
+            lambda d: (d.pop("robot"), d.update(camera={"xyz": [-1, 0, 1], "rpy_deg": [0, 30, 0]})),
+            ["pusher", "the arm needs the robot"],
+        ),
+    ],
+)
+def test_invalid_arm_scenes(tmp_path, mutate, fragments):
+    data = arm_scene()
     mutate(data)
     expect_error(tmp_path, data, *fragments)
 
@@ -306,4 +356,8 @@ def test_shipped_scene_set():
         "cluster_four",
         "cans_and_box",
         "mixed_cluster_three",
+        "arm_two_objects",
+        "arm_three_objects",
     } <= names
+    arm = [load_scene(p) for p in SHIPPED if load_scene(p).pusher == "arm"]
+    assert len(arm) >= 2 and all(len(s.objects) >= 2 and s.pushes for s in arm)

@@ -210,14 +210,27 @@ def test_base_frame_is_the_mesh_frame(four_clean):
         assert rotation_angle(placed[:3, :3].T @ settled[:3, :3]) < np.radians(0.5)
 
 
+def assert_tucked(world: World, atol: float = 2e-3) -> None:
+    """The Fetch is back in its rest pose (continuous joints up to whole turns)."""
+    arm = world.actuator
+    q = np.array(list(world.joint_positions().values()))
+    error = q - arm.q_rest
+    continuous = [arm.robot.joint_index(n) for n in arm.robot.continuous]
+    error[continuous] = np.mod(error[continuous] + np.pi, 2 * np.pi) - np.pi
+    assert np.abs(error).max() < atol, arm.robot.joint_values(error)
+
+
 def run_pushes(world: World) -> list[dict[str, np.ndarray]]:
     poses = [world.object_poses()]
     for push in world.scene.pushes:
         result = world.push(push)
         assert result.completed, result.reason
-        np.testing.assert_allclose(
-            world.finger_position(), [0, 0, world.config.park_distance_m], atol=1e-6
-        )
+        if world.pusher == "finger":
+            np.testing.assert_allclose(
+                world.finger_position(), [0, 0, world.config.park_distance_m], atol=1e-6
+            )
+        else:
+            assert_tucked(world)
         poses.append(world.object_poses())
     return poses
 
@@ -262,6 +275,8 @@ def test_pushes_move_objects_upright_without_tunnelling():
         ),
         ("cans_and_box", [("pasta_box", "bean_can"), ("pasta_box", "tuna_can")]),
         ("mixed_cluster_three", [("cracker_box", "soda_can"), ("cracker_box", "duck")]),
+        ("arm_two_objects", [("cracker_box", "tea_box")]),
+        ("arm_three_objects", [("soup_can", "cereal_box"), ("cereal_box", "sugar_box")]),
     ],
 )
 def test_shipped_pushes_separate_touching_objects(scene_name, pairs):
@@ -274,7 +289,7 @@ def test_shipped_pushes_separate_touching_objects(scene_name, pairs):
 
 
 def multi_object_push_scenes() -> list[str]:
-    """The shipped scenes with more than one object and a push script."""
+    """The shipped scenes with more than one object and a push script (finger or arm)."""
     names = []
     for path in sorted(SCENES_DIR.glob("*.yaml")):
         scene = load_scene(path)

@@ -1,0 +1,1022 @@
+"""The push primitive (method.md, "Pushing"): the direction by an artificial potential, the
+executed angle sampled around it, and the Fetch arm's motion for it, planned with inverse
+kinematics and collision checks. No pybullet: every input is a plain array in the robot's base
+frame (``base_link``), so the closed loop can feed it from the maps (segment centroids, model
+point clouds, the support plane) as the simulator feeds it from its ground truth.
+
+Direction. At the target t (on the support plane), every other segment centroid c_i repels
+with the potential U_i = 1/r_i (r_i = |t - c_i| in the plane), and so does the closest point b
+of the support rectangle's boundary, with weight w_b (``PushConfig.boundary_weight``). The
+push direction is the negative gradient of their sum at t::
+
+    F = sum_i (t - c_i) / r_i^3 + w_b (t - b) / |t - b|^3
+
+and alpha_p is its angle in the support frame (from its x axis towards y). The executed angle
+is alpha ~ N(alpha_p, sigma_p^2), sigma_p = ``PushConfig.sigma_rad`` (the paper's 0.4 rad),
+drawn from the caller's seeded numpy Generator (:func:`sample_push_angle`); when the motion
+for an angle is refused (a touching neighbour where the hand would go, out of reach) another
+is drawn from the same distribution, up to ``PushConfig.angle_attempts`` draws.
+
+Motion (:class:`PushPlanner`). The hand points down (gripper_link's x axis, the approach
+direction, along the support's downward normal), or tilted from it by up to ``max_tilt_rad``
+with the wrist leaning back along the push or towards the robot; the closed fingers' tool
+point (``tool_offset_m`` along x) leads. The orientation candidates are tried in that order,
+each with the palm's narrow face (7 cm) leading first, then its wide face (13 cm); the first
+whose whole motion passes is taken:
+
+1. the pre-push pose: the tool point ``height_m`` above the plane, behind the target (opposite
+   the push direction) so that the hand's shape clears the target's by ``contact_gap_m``
+   (both measured along the direction: the hand's collision shapes below the target's top,
+   the target's box corners or cloud points); a ``start`` push puts the tool point there;
+2. above it: the hand's lowest point ``approach_clearance_m`` above the tallest obstacle;
+3. the push line: a straight Cartesian line along the direction, the target's distance plus
+   the gap, optionally turning about the target by a small angle (the hand's position and yaw
+   rotate about the support normal through the moving target);
+4. the retract straight up to the approach height, and the joint move back to the rest pose.
+
+The rest pose -> above-target and the back moves are joint-space straight lines (checked at
+``transit_resolution_rad``); when one collides it goes through a via pose ``via_height_m``
+higher. Cartesian paths are IK waypoints every ``line_step_m`` (3x that on the vertical
+moves), each seeded from the previous one (a jump above ``max_joint_step_rad`` drops the
+candidate). Every configuration is checked for self-collision and against the support's slab
+and the obstacles with a ``collision_margin_m`` clearance: all obstacles on the way down;
+during the line and the retract the target (which the hand touches) is left out; on the way
+back the target is checked where the push leaves it (translated by the push).
+
+A push whose target would end within ``workspace_margin_m`` of the support boundary (its
+footprint radius included) is shortened to end there; one shortened below ``min_distance_m``,
+or with no candidate whose motion is reachable and collision-free, is refused
+(``PushPlan.ok`` False, ``reason`` and ``detail`` say why; no trajectory), so nothing moves.
+
+The trajectories (:mod:`gtsam_ip.robot.trajectory`) are timed within the URDF's velocity
+limits (scaled by ``MotionConfig.velocity_scale``) and ``MotionConfig``'s acceleration limits;
+the push line at ``speed_mps``, the vertical moves at ``MotionConfig.vertical_speed``.
+Planning is deterministic: each plan uses a fresh IK solver (seeded restarts), so its result
+depends only on its inputs (IK time budgets aside: a solve that runs out of time fails).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+import pinocchio as pin
+
+from gtsam_ip.errors import ConfigError
+from gtsam_ip.robot.collision import CollisionChecker
+from gtsam_ip.robot.config import DEFAULT_ROBOT_CONFIG, RobotConfig
+from gtsam_ip.robot.ik import IKSolver, make_ik
+from gtsam_ip.robot.model import (
+    FETCH_GRIPPER_FRAME,
+    FETCH_GRIPPER_JOINTS,
+    RobotModel,
+    load_fetch,
+    make_chain,
+)
+from gtsam_ip.robot.trajectory import JointTrajectory, time_parameterise
+
+#: Refusal reasons (``PushPlan.reason``).
+WORKSPACE = "workspace"
+UNREACHABLE = "unreachable"
+COLLISION = "collision"
+
+#: Links whose shapes make the hand (their shape relative to gripper_link never changes: the
+#: wrist flex cylinder turns about its own axis with the wrist roll).
+HAND_LINKS = (
+    "wrist_flex_link",
+    "wrist_roll_link",
+    "gripper_link",
+    "l_gripper_finger_link",
+    "r_gripper_finger_link",
+)
+#: The chain the planner moves: the 7 arm joints; the torso stays (the head camera rides on it).
+PUSH_CHAIN_BASE = "torso_lift_link"
+
+#: The arm's way out of (and back into) the tuck pose: the tuck with the upper arm raised and
+#: rolled, the hand half a metre above the table's height in front of the robot. The tuck is
+#: folded 4 cm from the torso, and a joint-space line from it to a pose above the table
+#: sweeps the forearm through the torso; from this pose it does not. Found by a search over
+#: modified tuck poses: its moves to and from the tuck, and to 67 random poses above a table
+#: 0.5 m in front, kept 3 cm from the table and 2 cm from the robot's other links.
+FETCH_UNTUCK_ARM = {
+    "shoulder_pan_joint": 1.32,
+    "shoulder_lift_joint": -0.2,
+    "upperarm_roll_joint": -1.8,
+    "elbow_flex_joint": 1.72,
+    "forearm_roll_joint": 0.0,
+    "wrist_flex_joint": 1.0,
+    "wrist_roll_joint": 0.0,
+}
+
+_TABLE = "__support__"
+_MOVED = "__target_after_push__"
+
+
+# ------------------------------------------------------------------------------ geometry
+
+
+@dataclass(frozen=True)
+class SupportRect:
+    """The support plane's rectangle (the table top) in the base frame: ``T_base_top`` puts the
+    origin at the top face's centre with z its upward normal and x, y along its sides of
+    ``size`` (m). ``thickness`` is the slab below the top that collision checks use."""
+
+    T_base_top: np.ndarray
+    size: tuple[float, float]
+    thickness: float = 0.05
+
+    def __post_init__(self) -> None:
+        T = np.asarray(self.T_base_top, dtype=np.float64)
+        if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+            raise ConfigError(f"SupportRect.T_base_top must be a finite 4x4 pose, got {T!r}")
+        if len(self.size) != 2 or min(self.size) <= 0 or self.thickness <= 0:
+            raise ConfigError(
+                f"SupportRect: size {self.size} and thickness {self.thickness} must be positive"
+            )
+        object.__setattr__(self, "T_base_top", T)
+
+    @property
+    def normal(self) -> np.ndarray:
+        return self.T_base_top[:3, 2].copy()
+
+    @property
+    def origin(self) -> np.ndarray:
+        return self.T_base_top[:3, 3].copy()
+
+    def to_plane(self, points: np.ndarray) -> np.ndarray:
+        """(N, 2) coordinates along the rectangle's sides of base-frame points (N, 3)."""
+        p = np.atleast_2d(np.asarray(points, dtype=np.float64)) - self.T_base_top[:3, 3]
+        return p @ self.T_base_top[:3, :2]
+
+    def heights(self, points: np.ndarray) -> np.ndarray:
+        """Heights of base-frame points above the plane."""
+        p = np.atleast_2d(np.asarray(points, dtype=np.float64)) - self.T_base_top[:3, 3]
+        return p @ self.T_base_top[:3, 2]
+
+    def from_plane(self, xy: np.ndarray, height: float = 0.0) -> np.ndarray:
+        """Base-frame point of plane coordinates ``xy`` at ``height`` above the plane."""
+        xy = np.asarray(xy, dtype=np.float64)
+        R, t = self.T_base_top[:3, :3], self.T_base_top[:3, 3]
+        return t + R[:, 0] * xy[0] + R[:, 1] * xy[1] + R[:, 2] * height
+
+    def direction(self, angle: float) -> np.ndarray:
+        """Base-frame unit vector in the plane at ``angle`` (from the x side towards y)."""
+        R = self.T_base_top[:3, :3]
+        return R[:, 0] * math.cos(angle) + R[:, 1] * math.sin(angle)
+
+    def angle_of(self, direction: np.ndarray) -> float:
+        d = self.T_base_top[:3, :2].T @ np.asarray(direction, dtype=np.float64)
+        return math.atan2(d[1], d[0])
+
+    def closest_boundary_point(self, xy: np.ndarray) -> np.ndarray:
+        """The closest point of the rectangle's boundary to plane point ``xy``."""
+        hx, hy = self.size[0] / 2, self.size[1] / 2
+        x, y = float(xy[0]), float(xy[1])
+        if abs(x) > hx or abs(y) > hy:
+            return np.array([min(max(x, -hx), hx), min(max(y, -hy), hy)])
+        gaps = (hx - x, x + hx, hy - y, y + hy)
+        k = int(np.argmin(gaps))
+        return np.array([(hx, y), (-hx, y), (x, hy), (x, -hy)][k], dtype=np.float64)
+
+    def exit_distance(self, xy: np.ndarray, direction_xy: np.ndarray, margin: float) -> float:
+        """How far plane point ``xy`` can move along ``direction_xy`` (unit) before it comes
+        within ``margin`` of the boundary (moving outwards; a point already that close may
+        move inwards). 0 when it cannot move at all, -inf when the rectangle is smaller than
+        the margins."""
+        hx, hy = self.size[0] / 2 - margin, self.size[1] / 2 - margin
+        if hx <= 0 or hy <= 0:
+            return -math.inf
+        x, y = float(xy[0]), float(xy[1])
+        out = math.inf
+        for pos, half, d in ((x, hx, direction_xy[0]), (y, hy, direction_xy[1])):
+            if d > 1e-12:
+                out = min(out, (half - pos) / d)
+            elif d < -1e-12:
+                out = min(out, (-half - pos) / d)
+        return max(out, 0.0)
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """Something the hand must keep clear of, in the base frame: a box (``T_base_box`` at its
+    centre, ``size``) or a point cloud (``points``). ``points`` holds the box's corners or the
+    cloud: the planner measures extents on them."""
+
+    name: str
+    points: np.ndarray
+    T_base_box: np.ndarray | None = None
+    size: np.ndarray | None = None
+
+    @classmethod
+    def box(cls, name: str, T_base_box: np.ndarray, size) -> Obstacle:  # noqa: N803
+        T = np.asarray(T_base_box, dtype=np.float64)
+        size = np.asarray(size, dtype=np.float64)
+        if T.shape != (4, 4) or size.shape != (3,) or not np.all(size > 0):
+            raise ConfigError(f"obstacle {name!r}: a box needs a 4x4 pose and 3 positive sizes")
+        signs = np.array([[a, b, c] for a in (-1, 1) for b in (-1, 1) for c in (-1, 1)])
+        corners = (signs * size / 2) @ T[:3, :3].T + T[:3, 3]
+        return cls(name, corners, T, size)
+
+    @classmethod
+    def cloud(cls, name: str, points_base: np.ndarray) -> Obstacle:
+        points = np.asarray(points_base, dtype=np.float64)
+        if points.ndim != 2 or points.shape[1] != 3 or len(points) == 0:
+            raise ConfigError(f"obstacle {name!r}: points must be a non-empty (N, 3) array")
+        if not np.all(np.isfinite(points)):
+            raise ConfigError(f"obstacle {name!r}: points must be finite")
+        return cls(name, points)
+
+    @property
+    def is_box(self) -> bool:
+        return self.T_base_box is not None
+
+    @property
+    def centroid(self) -> np.ndarray:
+        return self.T_base_box[:3, 3].copy() if self.is_box else self.points.mean(axis=0)
+
+    def translated(self, offset: np.ndarray, name: str | None = None) -> Obstacle:
+        offset = np.asarray(offset, dtype=np.float64)
+        T = None
+        if self.T_base_box is not None:
+            T = self.T_base_box.copy()
+            T[:3, 3] += offset
+        return Obstacle(name or self.name, self.points + offset, T, self.size)
+
+
+def potential_direction(
+    target: np.ndarray,
+    others: np.ndarray,
+    support: SupportRect,
+    boundary_weight: float = 1.0,
+) -> tuple[float, np.ndarray]:
+    """``(alpha_p, F)``: the push angle (support frame) and the 2-D repulsion at ``target``
+    from the ``others`` (K, 3) centroids and the support's closest boundary point (module
+    docstring). Distances below 1 mm count as 1 mm; a zero force gives angle 0."""
+    t = support.to_plane(target)[0]
+    force = np.zeros(2)
+    others = np.asarray(others, dtype=np.float64).reshape(-1, 3)
+    if len(others):
+        r = t - support.to_plane(others)
+        dist = np.maximum(np.linalg.norm(r, axis=1), 1e-3)
+        force += (r / dist[:, None] ** 3).sum(axis=0)
+    if boundary_weight > 0:
+        r = t - support.closest_boundary_point(t)
+        dist = max(float(np.linalg.norm(r)), 1e-3)
+        force += boundary_weight * r / dist**3
+    if not np.linalg.norm(force) > 1e-12:
+        return 0.0, force
+    return math.atan2(force[1], force[0]), force
+
+
+def sample_push_angle(alpha_p: float, sigma: float, rng: np.random.Generator) -> float:
+    """The executed angle: alpha ~ N(alpha_p, sigma^2) (one draw from ``rng``)."""
+    return float(alpha_p + sigma * rng.standard_normal())
+
+
+def _inside_box(points: np.ndarray, box: Obstacle) -> bool:
+    """Whether any of ``points`` (N, 3) lies inside the box obstacle."""
+    T = box.T_base_box
+    local = (points - T[:3, 3]) @ T[:3, :3]
+    return bool(np.any(np.all(np.abs(local) < box.size / 2, axis=1)))
+
+
+def _rotation_about(axis: np.ndarray, angle: float) -> np.ndarray:
+    return pin.exp3(np.asarray(axis, dtype=np.float64) * angle)
+
+
+# -------------------------------------------------------------------------------- result
+
+
+@dataclass(frozen=True)
+class PushPlan:
+    """A planned (``ok``) or refused push. Angles in the support frame, points in the base
+    frame (the tool point). ``distance_m`` is what the target should move (a ``start`` push:
+    what the hand travels), after shortening; ``trajectories`` are the timed full-robot
+    motions, labelled ``approach``, ``descend``, ``push``, ``retract`` and ``return`` (an
+    approach or return through a via pose has two legs with the same label); empty when
+    refused."""
+
+    ok: bool
+    reason: str
+    detail: str
+    angle_rad: float
+    direction: np.ndarray
+    potential_angle_rad: float | None
+    requested_distance_m: float
+    distance_m: float
+    shortened: bool
+    speed_mps: float
+    line_start: np.ndarray | None = None
+    line_end: np.ndarray | None = None
+    candidate: str = ""
+    trajectories: tuple[JointTrajectory, ...] = ()
+    planning_time_s: float = 0.0
+    ik_solves: int = 0
+    collision_checks: int = 0
+
+    def trajectory(self, label: str) -> list[JointTrajectory]:
+        return [t for t in self.trajectories if t.label == label]
+
+    @property
+    def duration_s(self) -> float:
+        return float(sum(t.duration for t in self.trajectories))
+
+    @property
+    def final_configuration(self) -> np.ndarray | None:
+        return self.trajectories[-1].end.copy() if self.trajectories else None
+
+    def summary(self) -> dict:
+        """A JSON-friendly description (for logs and ground truth)."""
+        return {
+            "ok": self.ok,
+            "reason": self.reason,
+            "detail": self.detail,
+            "angle_deg": math.degrees(self.angle_rad),
+            "potential_angle_deg": None
+            if self.potential_angle_rad is None
+            else math.degrees(self.potential_angle_rad),
+            "requested_distance_m": self.requested_distance_m,
+            "distance_m": self.distance_m,
+            "shortened": self.shortened,
+            "candidate": self.candidate,
+            "duration_s": self.duration_s,
+            "planning_time_s": self.planning_time_s,
+        }
+
+
+@dataclass(frozen=True)
+class GraspPlan:
+    """A planned (``ok``) or refused grasp: the timed full-robot motions ``approach`` (out
+    of the rest pose to the pre-grasp pose, fingers open), ``reach`` (the straight line in
+    along the approach axis) and ``lift`` (straight up); the caller closes the fingers
+    between reach and lift."""
+
+    ok: bool
+    reason: str
+    detail: str
+    opening_m: float
+    trajectories: tuple[JointTrajectory, ...] = ()
+    planning_time_s: float = 0.0
+
+    def trajectory(self, label: str) -> list[JointTrajectory]:
+        return [t for t in self.trajectories if t.label == label]
+
+
+class _Refused(Exception):
+    def __init__(self, stage: int, reason: str, detail: str):
+        super().__init__(detail)
+        self.stage, self.reason, self.detail = stage, reason, detail
+
+
+@dataclass
+class _Counters:
+    ik: int = 0
+    checks: int = 0
+
+
+@dataclass(frozen=True)
+class _Candidate:
+    label: str
+    R_base_gripper: np.ndarray  # noqa: N815
+
+
+@dataclass
+class _Path:
+    """Robot configurations along a Cartesian path and the tool's distance at each."""
+
+    q: list[np.ndarray] = field(default_factory=list)
+    s: list[float] = field(default_factory=list)
+
+
+# ------------------------------------------------------------------------------- planner
+
+
+class PushPlanner:
+    """Plans pushes for the Fetch's arm (module docstring). ``q_rest`` is the full robot
+    configuration the arm starts from and returns to (the tuck), which also fixes the torso,
+    head and fingers; the planner moves the 7 arm joints."""
+
+    def __init__(
+        self,
+        q_rest: np.ndarray,
+        robot: RobotModel | None = None,
+        config: RobotConfig = DEFAULT_ROBOT_CONFIG,
+    ):
+        self.robot = load_fetch() if robot is None else robot
+        self.config = config
+        self.q_rest = self.robot.check(q_rest).copy()
+        self.chain = make_chain(self.robot, PUSH_CHAIN_BASE, FETCH_GRIPPER_FRAME, self.q_rest)
+        self._T_base_chain = self.chain.T_root_base.copy()
+        self._T_chain_base = np.linalg.inv(self._T_base_chain)
+        collision = replace(config.collision, obstacle_margin_m=config.push.collision_margin_m)
+        self.checker = CollisionChecker(self.robot, collision)
+        motion = config.motion
+        self._v_limits = self.robot.model.velocityLimit.copy() * motion.velocity_scale
+        self._a_limits = np.where(
+            self.robot.revolute, motion.revolute_acceleration, motion.prismatic_acceleration
+        )
+        cont = set(self.robot.continuous)
+        self._continuous = np.array([n in cont for n in self.robot.joint_names])
+        shoulder = self.chain.reach_center_base
+        self._shoulder_base = self._T_base_chain[:3, :3] @ shoulder + self._T_base_chain[:3, 3]
+        self._tool_in_gripper = np.array([config.push.tool_offset_m, 0.0, 0.0])
+        self._ik_config = replace(config.ik, time_budget_s=config.push.ik_time_budget_s)
+        self._hand_points = self._hand_shape_points()
+
+    # ------------------------------------------------------------------ public entry points
+
+    def plan_potential(
+        self,
+        target: np.ndarray,
+        others: np.ndarray,
+        support: SupportRect,
+        rng: np.random.Generator,
+        obstacles: tuple[Obstacle, ...] | list[Obstacle] = (),
+        target_name: str | None = None,
+        **kwargs,
+    ) -> PushPlan:
+        """A push of ``target`` (its centroid) in the potential field's direction, the angle
+        sampled with ``rng``; a refused angle is drawn again, up to
+        ``PushConfig.angle_attempts`` draws in all (the last refusal is returned, its
+        ``planning_time_s`` the total). ``kwargs`` go to :meth:`plan`."""
+        t0 = time.perf_counter()
+        cfg = self.config.push
+        alpha_p, _ = potential_direction(target, others, support, cfg.boundary_weight)
+        plan = None
+        for _ in range(cfg.angle_attempts):
+            alpha = sample_push_angle(alpha_p, cfg.sigma_rad, rng)
+            plan = self.plan(
+                alpha,
+                support,
+                obstacles,
+                target=target,
+                target_name=target_name,
+                potential_angle=alpha_p,
+                **kwargs,
+            )
+            if plan.ok:
+                break
+        assert plan is not None
+        return replace(plan, planning_time_s=time.perf_counter() - t0)
+
+    def plan(
+        self,
+        angle: float,
+        support: SupportRect,
+        obstacles: tuple[Obstacle, ...] | list[Obstacle] = (),
+        *,
+        target: np.ndarray | None = None,
+        start: np.ndarray | None = None,
+        target_name: str | None = None,
+        distance: float | None = None,
+        speed: float | None = None,
+        height: float | None = None,
+        rotation: float = 0.0,
+        q_start: np.ndarray | None = None,
+        potential_angle: float | None = None,
+    ) -> PushPlan:
+        """A push at ``angle`` (support frame, rad) of ``target`` (a centroid: the hand starts
+        behind it) or from ``start`` (the tool point comes down there, as the finger's pushes
+        do); exactly one of the two. ``target_name`` names the target's obstacle among
+        ``obstacles`` (its shape sets the stand-off and the workspace radius; the hand may
+        touch it). ``distance``, ``speed``, ``height`` default to the config; ``rotation``
+        (rad, target pushes only) turns the hand about the target during the line.
+        ``q_start`` is where the arm is (default the rest pose)."""
+        t0 = time.perf_counter()
+        cfg = self.config.push
+        if (target is None) == (start is None):
+            raise ConfigError("a push needs exactly one of target and start")
+        if rotation and target is None:
+            raise ConfigError("a rotation about the target needs a target, not a start point")
+        names = [o.name for o in obstacles]
+        if len(set(names)) != len(names) or {_TABLE, _MOVED} & set(names):
+            raise ConfigError(f"obstacle names must be unique and not reserved: {names}")
+        target_obstacle = None
+        if target_name is not None:
+            if target_name not in names:
+                raise ConfigError(f"target {target_name!r} is not among the obstacles {names}")
+            target_obstacle = obstacles[names.index(target_name)]
+        distance = cfg.distance_m if distance is None else float(distance)
+        speed = cfg.speed_mps if speed is None else float(speed)
+        height = cfg.height_m if height is None else float(height)
+        if not (distance > 0 and speed > 0 and height >= 0):
+            raise ConfigError(
+                f"push distance {distance}, speed {speed} must be positive, height {height} >= 0"
+            )
+        q_start = self.q_rest if q_start is None else self.robot.check(q_start)
+        direction = support.direction(angle)
+        d_xy = np.array([math.cos(angle), math.sin(angle)])
+        base = dict(
+            angle_rad=float(angle),
+            direction=direction,
+            potential_angle_rad=potential_angle,
+            requested_distance_m=distance,
+            speed_mps=speed,
+        )
+
+        # The workspace: shorten the push so that it ends inside the support's boundary.
+        point = target if target is not None else start
+        point = np.asarray(point, dtype=np.float64)
+        xy = support.to_plane(point)[0]
+        radius = 0.0
+        if target_obstacle is not None:
+            foot = support.to_plane(target_obstacle.points) - xy
+            radius = float(np.max(np.linalg.norm(foot, axis=1)))
+        limit = support.exit_distance(xy, d_xy, cfg.workspace_margin_m + radius)
+        executed = min(distance, limit)
+        shortened = executed < distance
+        if executed < max(cfg.min_distance_m, 1e-9):
+            what = "the target's footprint" if target is not None else "the push's end"
+            detail = (
+                f"{what} would leave the workspace (within {cfg.workspace_margin_m:.3f} m of the "
+                f"support's edge): at most {max(limit, 0.0):.3f} m possible along "
+                f"{math.degrees(angle):.1f} deg, below the minimum {cfg.min_distance_m:.3f} m"
+            )
+            return self._refusal(base, executed, shortened, WORKSPACE, detail, t0, _Counters())
+
+        self._load_obstacles(support, obstacles, target_obstacle, executed * direction)
+        counters = _Counters()
+        ik = make_ik(self.chain, self._ik_config)
+        best: _Refused | None = None
+        for cand in self._candidates(direction, support.normal, point):
+            try:
+                trajectories, line = self._try_candidate(
+                    cand,
+                    ik,
+                    counters,
+                    support,
+                    obstacles,
+                    target_obstacle,
+                    point,
+                    target is not None,
+                    direction,
+                    executed,
+                    speed,
+                    height,
+                    rotation,
+                    q_start,
+                )
+            except _Refused as refused:
+                if best is None or refused.stage > best.stage:
+                    best = refused
+                continue
+            return PushPlan(
+                ok=True,
+                reason="",
+                detail="shortened to stay in the workspace" if shortened else "",
+                distance_m=executed,
+                shortened=shortened,
+                line_start=line[0],
+                line_end=line[1],
+                candidate=cand.label,
+                trajectories=tuple(trajectories),
+                planning_time_s=time.perf_counter() - t0,
+                ik_solves=counters.ik,
+                collision_checks=counters.checks,
+                **base,
+            )
+        assert best is not None
+        return self._refusal(base, executed, shortened, best.reason, best.detail, t0, counters)
+
+    def plan_grasp(
+        self,
+        T_base_gripper: np.ndarray,  # noqa: N803
+        support: SupportRect,
+        obstacles: tuple[Obstacle, ...] | list[Obstacle] = (),
+        *,
+        target_name: str | None = None,
+        approach_m: float = 0.1,
+        lift_m: float = 0.1,
+        opening_m: float = 0.05,
+        q_start: np.ndarray | None = None,
+    ) -> GraspPlan:
+        """A grasp with gripper_link at ``T_base_gripper`` (its x axis the approach, the
+        fingers closing along y): out of the rest pose to ``approach_m`` back along x with
+        the fingers ``opening_m`` open, straight in, then (fingers closed by the caller)
+        ``lift_m`` straight up. Checked like a push; the target (``target_name``) may be
+        touched on the way in and is carried on the way up."""
+        t0 = time.perf_counter()
+        cfg = self.config.push
+        T = np.asarray(T_base_gripper, dtype=np.float64)
+        if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+            raise ConfigError(f"T_base_gripper must be a finite 4x4 pose, got {T!r}")
+        names = [o.name for o in obstacles]
+        if target_name is not None and target_name not in names:
+            raise ConfigError(f"target {target_name!r} is not among the obstacles {names}")
+        q0 = self.q_rest if q_start is None else self.robot.check(q_start)
+        fingers = [self.robot.joint_index(n) for n in FETCH_GRIPPER_JOINTS]
+        lo, hi = self.robot.lower[fingers], self.robot.upper[fingers]
+        q_open = q0.copy()
+        q_open[fingers] = np.clip(opening_m, lo, hi)
+        self._load_obstacles(support, obstacles, None, np.zeros(3))
+        ik = make_ik(self.chain, self._ik_config)
+        counters = _Counters()
+        R = T[:3, :3]
+        p_grasp = T[:3, 3] + R @ self._tool_in_gripper
+        approach_axis = R[:, 0]
+        ignore_target = () if target_name is None else (target_name,)
+        up = support.normal
+        try:
+            p_pre = p_grasp - approach_axis * approach_m
+            q_pre = self._solve(ik, counters, p_pre, R, q_open, 0, "the pre-grasp pose")
+            self._check(counters, q_pre, (), 0, "the pre-grasp pose")
+            n_in = max(1, int(math.ceil(approach_m / cfg.line_step_m)))
+            ins = [p_pre + approach_axis * (approach_m * k / n_in) for k in range(n_in + 1)]
+            reach = self._cartesian(
+                ik, counters, ins, [R] * len(ins), q_pre, 0.0, ignore_target, 1, "the reach"
+            )
+            n_up = max(1, int(math.ceil(lift_m / cfg.line_step_m)))
+            ups = [p_grasp + up * (lift_m * k / n_up) for k in range(n_up + 1)]
+            lift = self._cartesian(
+                ik, counters, ups, [R] * len(ups), reach.q[-1], 0.0, ignore_target, 2, "the lift"
+            )
+            q_out = self._unwrap(self.q_untucked(q_open), q0)
+            if self._transit_collides(counters, q0, q_out, ()):
+                raise _Refused(3, COLLISION, "approach: the move out of the rest pose collides")
+            via = p_pre + up * cfg.via_height_m
+            legs = [[q0, q_out]]
+            legs += self._transit(ik, counters, q_out, q_pre, via, R, (), 3, "approach", q_pre)
+        except _Refused as refused:
+            return GraspPlan(
+                False,
+                refused.reason,
+                refused.detail,
+                float(opening_m),
+                planning_time_s=time.perf_counter() - t0,
+            )
+        motion = self.config.motion
+        lift_closed = _Path([q.copy() for q in lift.q], list(lift.s))
+        for q in lift_closed.q:
+            q[fingers] = lo  # closed: the fingers press on what they hold
+        trajectories = (
+            self._joint_moves(legs, "approach")
+            + [self._timed(reach, motion.vertical_speed, "reach")]
+            + [self._timed(lift_closed, motion.vertical_speed, "lift")]
+        )
+        return GraspPlan(
+            True, "", "", float(opening_m), tuple(trajectories), time.perf_counter() - t0
+        )
+
+    # ------------------------------------------------------------------ pieces
+
+    def _refusal(self, base, executed, shortened, reason, detail, t0, counters) -> PushPlan:
+        return PushPlan(
+            ok=False,
+            reason=reason,
+            detail=detail,
+            distance_m=float(max(executed, 0.0)),
+            shortened=shortened,
+            planning_time_s=time.perf_counter() - t0,
+            ik_solves=counters.ik,
+            collision_checks=counters.checks,
+            **base,
+        )
+
+    @property
+    def velocity_limits(self) -> np.ndarray:
+        """Per joint of the robot: the URDF's velocity limits times the velocity scale."""
+        return self._v_limits.copy()
+
+    @property
+    def acceleration_limits(self) -> np.ndarray:
+        return self._a_limits.copy()
+
+    def q_untucked(self, q: np.ndarray | None = None) -> np.ndarray:
+        """``q`` (default the rest pose) with the arm in :data:`FETCH_UNTUCK_ARM`."""
+        q = self.q_rest if q is None else q
+        return self.robot.configuration(FETCH_UNTUCK_ARM, base=q)
+
+    def _hand_shape_points(self) -> np.ndarray:
+        """Points on the hand's collision shapes (box edges and cylinder rims and sides, every
+        centimetre or so) in the gripper_link frame, the fingers as in the rest pose. The
+        stand-off takes the hand's extent below the target's top from them, so the edges
+        that cross that height must be sampled, not only the corners."""
+        import coal
+
+        model = self.robot.model
+        geom = pin.buildGeomFromUrdfString(model, self.robot.urdf_xml, pin.GeometryType.COLLISION)
+        data, gdata = model.createData(), pin.GeometryData(geom)
+        pin.framesForwardKinematics(model, data, self.q_rest)
+        pin.updateGeometryPlacements(model, data, geom, gdata, self.q_rest)
+        T_gripper_base = data.oMf[model.getFrameId(FETCH_GRIPPER_FRAME)].inverse()
+        ring = np.linspace(0.0, 2.0 * math.pi, 24, endpoint=False)
+        points = []
+        for gid, obj in enumerate(geom.geometryObjects):
+            if model.frames[obj.parentFrame].name not in HAND_LINKS:
+                continue
+            shape = obj.geometry
+            if isinstance(shape, coal.Box):
+                h = np.asarray(shape.halfSide)
+                local = []
+                for axis in range(3):  # the 4 edges along each axis
+                    n = max(2, int(math.ceil(2 * h[axis] / 0.01)) + 1)
+                    t = np.linspace(-h[axis], h[axis], n)
+                    for a in (-1, 1):
+                        for b in (-1, 1):
+                            edge = np.zeros((n, 3))
+                            edge[:, axis] = t
+                            others = [k for k in range(3) if k != axis]
+                            edge[:, others[0]] = a * h[others[0]]
+                            edge[:, others[1]] = b * h[others[1]]
+                            local.append(edge)
+                local = np.vstack(local)
+            elif isinstance(shape, coal.Cylinder):
+                r, hl = shape.radius, shape.halfLength
+                rim = np.column_stack([r * np.cos(ring), r * np.sin(ring)])
+                zs = np.linspace(-hl, hl, max(2, int(math.ceil(2 * hl / 0.01)) + 1))
+                local = np.vstack([np.column_stack([rim, np.full(len(ring), z)]) for z in zs])
+            else:  # the Fetch's hand has boxes and cylinders only
+                continue
+            M = T_gripper_base * gdata.oMg[gid]
+            points.append(local @ M.rotation.T + M.translation)
+        return np.vstack(points)
+
+    def _load_obstacles(self, support, obstacles, target_obstacle, push_offset) -> None:
+        checker = self.checker
+        checker.clear()
+        T_slab = support.T_base_top.copy()
+        T_slab[:3, 3] -= support.normal * (support.thickness / 2)
+        checker.add_box(_TABLE, T_slab, [support.size[0], support.size[1], support.thickness])
+        moved = []
+        if target_obstacle is not None:
+            moved = [target_obstacle.translated(push_offset, _MOVED)]
+        for obs in list(obstacles) + moved:
+            if obs.is_box:
+                checker.add_box(obs.name, obs.T_base_box, obs.size)
+            else:
+                checker.add_point_cloud(obs.name, obs.points)
+
+    def _candidates(self, direction, normal, point):
+        cfg = self.config.push
+        radial = point - self._shoulder_base
+        radial -= normal * (radial @ normal)
+        radial /= max(np.linalg.norm(radial), 1e-9)
+        tilts = [cfg.max_tilt_rad * (k + 1) / cfg.tilt_steps for k in range(cfg.tilt_steps)]
+        leans = [("vertical", 0.0, direction)]
+        for t in tilts:
+            leans.append((f"tilt {t:.2f} back", t, direction))
+            if radial @ direction < 0.99:
+                leans.append((f"tilt {t:.2f} out", t, radial))
+        out = []
+        # The narrow face first: in clutter the palm's 13 cm across the push often sweeps
+        # the target's neighbours.
+        for face, y_axis in (("narrow", direction), ("wide", np.cross(normal, direction))):
+            for label, tilt, lean in leans:
+                x = -math.cos(tilt) * normal + math.sin(tilt) * lean
+                y = y_axis - x * (x @ y_axis)
+                if np.linalg.norm(y) < 1e-6:
+                    continue
+                y /= np.linalg.norm(y)
+                out.append(
+                    _Candidate(f"{label}, {face} face", np.column_stack([x, y, np.cross(x, y)]))
+                )
+        return out
+
+    def _gripper_pose(self, p_tool: np.ndarray, R: np.ndarray) -> np.ndarray:  # noqa: N803
+        """T_chain_gripper of the tool point at ``p_tool`` (base frame), gripper rotation R."""
+        T = np.eye(4)
+        T[:3, :3] = R
+        T[:3, 3] = p_tool - R @ self._tool_in_gripper
+        return self._T_chain_base @ T
+
+    def _unwrap(self, q: np.ndarray, reference: np.ndarray) -> np.ndarray:
+        """``q`` with continuous joints moved by 2 pi multiples to the nearest of ``reference``."""
+        q = q.copy()
+        c = self._continuous
+        q[c] = reference[c] + np.mod(q[c] - reference[c] + math.pi, 2 * math.pi) - math.pi
+        return q
+
+    def _solve(
+        self, ik, counters, p_tool, R, q_prev, stage, what, seed_chain=None, random_seed=False
+    ):  # noqa: N803
+        """Full robot configuration of the tool at ``p_tool`` seeded from ``q_prev`` (or
+        ``seed_chain``, or the solver's random restarts with ``random_seed``)."""
+        counters.ik += 1
+        seed = self.chain.from_robot(q_prev) if seed_chain is None else seed_chain
+        result = ik.solve(self._gripper_pose(p_tool, R), None if random_seed else seed)
+        if not result.solved:
+            raise _Refused(stage, UNREACHABLE, f"{what}: IK {result.reason} ({result.detail})")
+        return self._unwrap(self.chain.to_robot(result.q, q_prev), q_prev)
+
+    def _check(self, counters, q, ignore, stage, what) -> None:
+        counters.checks += 1
+        report = self.checker.check(q, ignore=ignore)
+        if report.in_collision:
+            pairs = list(report.self_pairs) + list(report.obstacle_pairs)
+            named = ", ".join(f"{a}-{'the support' if b == _TABLE else b}" for a, b in pairs[:3])
+            raise _Refused(stage, COLLISION, f"{what}: {named}")
+
+    def _cartesian(self, ik, counters, points, rotations, q0, s0, ignore, stage, what) -> _Path:
+        """IK along tool points (after the first, whose configuration is ``q0``)."""
+        cfg = self.config.push
+        path = _Path([q0], [s0])
+        q_prev, s = q0, s0
+        for k in range(1, len(points)):
+            q = self._solve(ik, counters, points[k], rotations[k], q_prev, stage, what)
+            jump = np.max(np.abs(q - q_prev))
+            if jump > cfg.max_joint_step_rad:
+                raise _Refused(
+                    stage, UNREACHABLE, f"{what}: the IK jumps {jump:.2f} rad between waypoints"
+                )
+            self._check(counters, q, ignore, stage, what)
+            s += float(np.linalg.norm(points[k] - points[k - 1]))
+            path.q.append(q)
+            path.s.append(s)
+            q_prev = q
+        return path
+
+    def _transit_collides(self, counters, qa, qb, ignore) -> bool:
+        cfg = self.config.push
+        steps = int(math.ceil(np.max(np.abs(qb - qa)) / cfg.transit_resolution_rad))
+        for k in range(1, steps):
+            counters.checks += 1
+            if self.checker.check(qa + (qb - qa) * (k / steps), ignore=ignore).in_collision:
+                return True
+        return False
+
+    def _transit(self, ik, counters, qa, qb, p_via, R, ignore, stage, what, q_near):  # noqa: N803
+        """Joint moves from ``qa`` to ``qb``: direct, or through the via pose at ``p_via``
+        (solved from ``q_near``, the end above the target)."""
+        if not self._transit_collides(counters, qa, qb, ignore):
+            return [[qa, qb]]
+        q_via = self._solve(ik, counters, p_via, R, q_near, stage, f"{what} via pose")
+        self._check(counters, q_via, ignore, stage, f"{what} via pose")
+        if self._transit_collides(counters, qa, q_via, ignore) or self._transit_collides(
+            counters, q_via, qb, ignore
+        ):
+            raise _Refused(stage, COLLISION, f"{what}: no collision-free joint move (via too)")
+        return [[qa, q_via], [q_via, qb]]
+
+    def _joint_moves(self, legs, label) -> list[JointTrajectory]:
+        return [
+            time_parameterise(np.array(leg), self._v_limits, self._a_limits, label=label)
+            for leg in legs
+        ]
+
+    def _timed(self, path: _Path, speed: float, label: str) -> JointTrajectory:
+        motion = self.config.motion
+        return time_parameterise(
+            np.array(path.q),
+            self._v_limits,
+            self._a_limits,
+            s=np.array(path.s),
+            speed=speed,
+            accel=motion.tool_acceleration,
+            label=label,
+        )
+
+    def _try_candidate(
+        self,
+        cand: _Candidate,
+        ik: IKSolver,
+        counters: _Counters,
+        support: SupportRect,
+        obstacles,
+        target_obstacle: Obstacle | None,
+        point: np.ndarray,
+        is_target: bool,
+        direction: np.ndarray,
+        distance: float,
+        speed: float,
+        height: float,
+        rotation: float,
+        q_start: np.ndarray,
+    ):
+        cfg = self.config.push
+        normal = support.normal
+        R0 = cand.R_base_gripper
+        hand = (self._hand_points - self._tool_in_gripper) @ R0.T  # relative to the tool point
+        hand_up = hand @ normal
+        ground = support.from_plane(support.to_plane(point)[0])  # the point on the plane
+
+        # 1. Where the tool point starts, and the line.
+        if is_target:
+            obj_back = 0.0
+            top = height
+            if target_obstacle is not None:
+                obj_back = float(np.max((point - target_obstacle.points) @ direction))
+                top = float(np.max(support.heights(target_obstacle.points)))
+            low = hand_up + height < top + cfg.collision_margin_m
+            hand_front = float(np.max(hand[low] @ direction)) if low.any() else 0.0
+            standoff = obj_back + max(hand_front, 0.0) + cfg.contact_gap_m
+            p_start = ground + normal * height - direction * standoff
+            length = distance + cfg.contact_gap_m
+        else:
+            p_start = ground + normal * height
+            length = distance
+        n_line = max(1, int(math.ceil(length / cfg.line_step_m)))
+        s_line = np.linspace(0.0, length, n_line + 1)
+        line_points, line_rots = [], []
+        for s in s_line:
+            p = p_start + direction * s
+            R = R0
+            if rotation:
+                turn = _rotation_about(normal, rotation * s / length)
+                centre = ground + direction * max(0.0, s - cfg.contact_gap_m)
+                p = centre + turn @ (p - centre)
+                R = turn @ R0
+            line_points.append(p)
+            line_rots.append(R)
+
+        # 2. Heights of the approach: the hand's lowest point above the tallest obstacle.
+        tops = [0.0] + [float(np.max(support.heights(o.points))) for o in obstacles]
+        lift = max(tops) + cfg.approach_clearance_m - float(np.min(hand_up)) - height
+        lift = max(lift, cfg.approach_clearance_m)
+        vstep = 3.0 * cfg.line_step_m
+        n_up = max(1, int(math.ceil(lift / vstep)))
+        ups = np.linspace(0.0, lift, n_up + 1)
+
+        all_in = (_MOVED,)
+        without_target = (_MOVED,) if target_obstacle is None else (target_obstacle.name, _MOVED)
+        back = () if target_obstacle is None else (target_obstacle.name,)
+
+        # A quick test before any IK: the hand's shape at the pre-push pose inside another
+        # box means a collision (the full check below catches the rest).
+        hand_at_start = hand + line_points[0]
+        for obs in obstacles:
+            if obs.is_box and obs is not target_obstacle and _inside_box(hand_at_start, obs):
+                raise _Refused(0, COLLISION, f"the pre-push pose: the hand inside {obs.name}")
+
+        # 3. The pre-push pose: IK from the rest pose first, then random seeds.
+        q_pre, last = None, None
+        for attempt in range(cfg.ik_attempts):
+            # The rest pose first; then the solver's own random restarts (seed None).
+            seed = self.chain.from_robot(q_start) if attempt == 0 else None
+            try:
+                q = self._solve(
+                    ik,
+                    counters,
+                    line_points[0],
+                    line_rots[0],
+                    q_start,
+                    0,
+                    "the pre-push pose",
+                    seed_chain=seed,
+                    random_seed=attempt > 0,
+                )
+                self._check(counters, q, all_in, 0, "the pre-push pose")
+            except _Refused as refused:
+                last = refused
+                if refused.reason != COLLISION:  # the solver already restarted at random
+                    break
+                continue
+            q_pre = q
+            break
+        if q_pre is None:
+            assert last is not None
+            raise last
+
+        # 4. The line (the target may be touched), the descent and the retract.
+        line = self._cartesian(
+            ik, counters, line_points, line_rots, q_pre, 0.0, without_target, 1, "the push line"
+        )
+        down_points = [line_points[0] + normal * u for u in ups]
+        down = self._cartesian(
+            ik, counters, down_points, [R0] * len(ups), q_pre, 0.0, all_in, 2, "the descent"
+        )
+        R_end = line_rots[-1]
+        up_points = [line_points[-1] + normal * u for u in ups]
+        up = self._cartesian(
+            ik,
+            counters,
+            up_points,
+            [R_end] * len(ups),
+            line.q[-1],
+            0.0,
+            without_target,
+            3,
+            "the retract",
+        )
+
+        # 5. Joint moves from the rest pose through the untucked pose to above the target,
+        # and back (the target then where the push leaves it).
+        q_high, q_top = down.q[-1], up.q[-1]
+        q_out = self._unwrap(self.q_untucked(q_start), q_start)
+        if self._transit_collides(counters, q_start, q_out, all_in):
+            raise _Refused(4, COLLISION, "approach: the move out of the rest pose collides")
+        via_down = down_points[-1] + normal * cfg.via_height_m
+        approach = [[q_start, q_out]]
+        approach += self._transit(
+            ik, counters, q_out, q_high, via_down, R0, all_in, 4, "approach", q_high
+        )
+        q_in = self._unwrap(self.q_untucked(q_start), q_top)
+        q_home = self._unwrap(self.q_rest, q_in)
+        via_up = up_points[-1] + normal * cfg.via_height_m
+        back_legs = self._transit(
+            ik, counters, q_top, q_in, via_up, R_end, back, 4, "return", q_top
+        )
+        if self._transit_collides(counters, q_in, q_home, back):
+            raise _Refused(4, COLLISION, "return: the move into the rest pose collides")
+        back_legs.append([q_in, q_home])
+        motion = self.config.motion
+        descend = _Path(down.q[::-1], [down.s[-1] - s for s in down.s[::-1]])
+        trajectories = (
+            self._joint_moves(approach, "approach")
+            + [self._timed(descend, motion.vertical_speed, "descend")]
+            + [self._timed(line, speed, "push")]
+            + [self._timed(up, motion.vertical_speed, "retract")]
+            + self._joint_moves(back_legs, "return")
+        )
+        return trajectories, (line_points[0], line_points[-1])

@@ -1,0 +1,252 @@
+"""The push planner without pybullet: the potential field's direction on constructed layouts,
+the angle's spread, the planned motion's geometry and limits, shortening, refusals and
+determinism."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from gtsam_ip.errors import ConfigError
+from gtsam_ip.robot.config import RobotConfig
+from gtsam_ip.robot.kinematics import Kinematics
+from gtsam_ip.robot.model import FETCH_GRIPPER_FRAME, fetch_tuck, load_fetch
+from gtsam_ip.robot.push import (
+    COLLISION,
+    UNREACHABLE,
+    WORKSPACE,
+    Obstacle,
+    PushPlanner,
+    SupportRect,
+    potential_direction,
+    sample_push_angle,
+)
+
+TABLE_Z = 0.72
+
+
+def table(centre=(0.8, 0.0), size=(0.6, 1.0), yaw=0.0) -> SupportRect:
+    """The shipped scenes' table in base_link: its top's centre 0.8 m ahead, 0.72 m up."""
+    T = np.eye(4)
+    c, s = math.cos(yaw), math.sin(yaw)
+    T[:2, :2] = [[c, -s], [s, c]]
+    T[:3, 3] = [centre[0], centre[1], TABLE_Z]
+    return SupportRect(T, size, thickness=TABLE_Z)
+
+
+def box(name, x, y, size=(0.08, 0.12, 0.08), yaw=0.0) -> Obstacle:
+    T = np.eye(4)
+    c, s = math.cos(yaw), math.sin(yaw)
+    T[:2, :2] = [[c, -s], [s, c]]
+    T[:3, 3] = [x, y, TABLE_Z + size[2] / 2]
+    return Obstacle.box(name, T, size)
+
+
+def at(x, y, z=TABLE_Z) -> np.ndarray:
+    return np.array([x, y, z])
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return load_fetch()
+
+
+@pytest.fixture(scope="module")
+def planner(robot):
+    q_rest = fetch_tuck(
+        robot, robot.configuration({"torso_lift_joint": 0.35, "head_tilt_joint": 0.75})
+    )
+    return PushPlanner(q_rest, robot)
+
+
+# ------------------------------------------------------------------------- the direction
+
+
+def test_potential_direction_on_constructed_layouts():
+    support = table()
+    centre = at(0.8, 0.0)  # the table's centre
+
+    def angle(target, others, weight=0.0):
+        a, _ = potential_direction(target, np.array(others).reshape(-1, 3), support, weight)
+        return math.degrees(a)
+
+    # One neighbour: straight away from it.
+    assert angle(centre, [at(0.9, 0.0)]) == pytest.approx(180.0)
+    assert angle(centre, [at(0.8, -0.1)]) == pytest.approx(90.0)
+    # Two at the same distance, one ahead and one to the left: away from both, diagonally.
+    assert angle(centre, [at(0.9, 0.0), at(0.8, 0.1)]) == pytest.approx(-135.0)
+    # Symmetric neighbours cancel.
+    _, force = potential_direction(centre, np.array([at(0.8, 0.1), at(0.8, -0.1)]), support, 0.0)
+    np.testing.assert_allclose(force, 0.0, atol=1e-9)
+    # 1/r: the force falls as 1/r^2, so a neighbour at 5 cm beats one at 20 cm on the other
+    # side (400 against 25), and a third of it at 10 cm beside the far one still loses.
+    assert angle(centre, [at(0.85, 0.0), at(0.6, 0.0)]) == pytest.approx(180.0)
+    F = np.array([-1 / 0.05**2, 0.0]) + np.array([1 / 0.2**2, 0.0]) + np.array([0.0, -1 / 0.1**2])
+    a = angle(centre, [at(0.85, 0.0), at(0.6, 0.0), at(0.8, 0.1)])
+    assert a == pytest.approx(math.degrees(math.atan2(F[1], F[0])))
+    # The support's boundary repels from its closest point: near the left edge, go right;
+    # near the near edge (x = 0.5), go away from the robot; weight scales it against a
+    # neighbour.
+    assert angle(at(0.8, 0.42), [], 1.0) == pytest.approx(-90.0)
+    assert angle(at(0.55, 0.1), [], 1.0) == pytest.approx(0.0)
+    neighbour = [at(0.6, 0.0)]  # 5 cm beyond the target, which is 5 cm from the near edge
+    assert angle(at(0.55, 0.0), neighbour, 2.0) == pytest.approx(0.0)
+    assert angle(at(0.55, 0.0), neighbour, 0.5) == pytest.approx(180.0)
+    _, tie = potential_direction(at(0.55, 0.0), np.array(neighbour), support, 1.0)
+    np.testing.assert_allclose(tie, 0.0, atol=1e-9)
+    # Angles are in the support's frame: the same layout on a table turned by 90 degrees.
+    turned = table(yaw=math.pi / 2, size=(1.0, 0.6))
+    a, _ = potential_direction(centre, np.array([at(0.9, 0.0)]), turned, 0.0)
+    assert math.degrees(a) == pytest.approx(90.0)
+    np.testing.assert_allclose(turned.direction(a), [-1.0, 0.0, 0.0], atol=1e-12)
+
+
+def test_the_executed_angle_is_sampled_around_the_potential_direction():
+    rng = np.random.default_rng(0)
+    draws = np.array([sample_push_angle(0.3, 0.4, rng) for _ in range(4000)])
+    assert draws.mean() == pytest.approx(0.3, abs=0.02)
+    assert draws.std() == pytest.approx(0.4, abs=0.02)
+    again = np.random.default_rng(0)
+    assert sample_push_angle(0.3, 0.4, again) == draws[0]
+    assert RobotConfig().push.sigma_rad == 0.4  # the paper's sigma_p
+
+
+# ----------------------------------------------------------------------------- planning
+
+
+def tool_points(planner, trajectory) -> np.ndarray:
+    kin = Kinematics(planner.robot)
+    out = []
+    for q in trajectory.q:
+        T = kin.T_base_frame(q, FETCH_GRIPPER_FRAME)
+        out.append(T[:3, 3] + T[:3, 0] * planner.config.push.tool_offset_m)
+    return np.array(out)
+
+
+def test_a_planned_push_comes_from_behind_and_moves_in_a_straight_line(planner):
+    support = table()
+    target = box("tea", 0.7, -0.08)
+    neighbour = box("cracker", 0.7, 0.06, size=(0.07, 0.16, 0.2))
+    plan = planner.plan(
+        0.0, support, [target, neighbour], target=target.centroid, target_name="tea"
+    )
+    assert plan.ok, plan.detail
+    assert [t.label for t in plan.trajectories] == [
+        "approach", "approach", "descend", "push", "retract", "return", "return",
+    ]  # fmt: skip
+    cfg = planner.config.push
+    # The line: behind the target's near face by the gap, at the push height, straight
+    # along +x for the distance plus the gap.
+    (line,) = plan.trajectory("push")
+    points = tool_points(planner, line)
+    np.testing.assert_allclose(points[0], plan.line_start, atol=1e-4)
+    np.testing.assert_allclose(points[-1], plan.line_end, atol=1e-4)
+    assert np.abs(points[:, 1] + 0.08).max() < 1e-4
+    assert np.abs(points[:, 2] - (TABLE_Z + cfg.height_m)).max() < 1e-4
+    assert points[-1, 0] - points[0, 0] == pytest.approx(0.1 + cfg.contact_gap_m, abs=1e-4)
+    assert points[0, 0] < 0.7 - 0.04 - cfg.contact_gap_m  # behind the near face
+    assert line.speed == pytest.approx(cfg.speed_mps)
+    # From the rest pose and back to it, within the joint limits and the velocity limits.
+    np.testing.assert_allclose(plan.trajectories[0].start, planner.q_rest)
+    end = plan.final_configuration - planner.q_rest
+    assert np.abs(np.mod(end + math.pi, 2 * math.pi) - math.pi).max() < 1e-9
+    for traj in plan.trajectories:
+        assert np.all(traj.peak_joint_speeds() <= planner.velocity_limits + 1e-9), traj.label
+    # The descent comes straight down onto the line's start.
+    (down,) = plan.trajectory("descend")
+    above = tool_points(planner, down)
+    assert np.abs(above[:, :2] - points[0, :2]).max() < 1e-4
+    assert above[0, 2] > TABLE_Z + 0.2 + cfg.approach_clearance_m  # above the cracker box
+
+
+def test_pushes_near_the_edge_are_shortened_or_refused(planner):
+    support = table()
+    cfg = planner.config.push
+    target = box("tea", 0.95, 0.0)  # its far face 0.11 m from the far edge at x = 1.1
+    plan = planner.plan(0.0, support, [target], target=target.centroid, target_name="tea")
+    radius = math.hypot(0.04, 0.06)
+    room = 1.1 - cfg.workspace_margin_m - radius - 0.95
+    assert plan.ok and plan.shortened and plan.distance_m == pytest.approx(room)
+    assert plan.requested_distance_m == cfg.distance_m
+    # At the edge already: no room to push outwards, but inwards is fine.
+    edge = box("tea", 0.8, 0.5 - 0.06)
+    out = planner.plan(math.pi / 2, support, [edge], target=edge.centroid, target_name="tea")
+    assert not out.ok and out.reason == WORKSPACE and not out.trajectories
+    inwards = planner.plan(-math.pi / 2, support, [edge], target=edge.centroid, target_name="tea")
+    assert inwards.reason != WORKSPACE
+
+
+def test_pushes_that_cannot_be_reached_or_collide_are_refused(planner):
+    far = table(centre=(1.6, 0.0), size=(0.6, 1.0))
+    target = box("far", 1.6, 0.0)
+    plan = planner.plan(0.0, far, [target], target=target.centroid, target_name="far")
+    assert not plan.ok and plan.reason == UNREACHABLE and not plan.trajectories
+    assert "pre-push" in plan.detail
+    # A tall box touching the target's back: the hand cannot come down behind it.
+    support = table()
+    target = box("tea", 0.7, 0.0)
+    wall = box("wall", 0.7 - 0.04 - 0.05, 0.0, size=(0.1, 0.3, 0.25))
+    plan = planner.plan(0.0, support, [target, wall], target=target.centroid, target_name="tea")
+    assert not plan.ok and plan.reason == COLLISION and "wall" in plan.detail
+    assert plan.planning_time_s < 1.0
+    with pytest.raises(ConfigError, match="exactly one"):
+        planner.plan(0.0, support, [target])
+    with pytest.raises(ConfigError, match="not among"):
+        planner.plan(0.0, support, [target], target=target.centroid, target_name="nope")
+
+
+def test_a_seeded_plan_is_deterministic(planner, robot):
+    support = table()
+    objects = [box("a", 0.65, -0.12), box("b", 0.72, 0.08, size=(0.07, 0.16, 0.2))]
+    others = np.array([objects[1].centroid])
+
+    def plan(seed, p=planner):
+        rng = np.random.default_rng(seed)
+        return p.plan_potential(objects[0].centroid, others, support, rng, objects, target_name="a")
+
+    first, again = plan(5), plan(5)
+    third = plan(5, PushPlanner(planner.q_rest, robot))
+    assert first.ok, first.detail
+    assert first.angle_rad == again.angle_rad == third.angle_rad
+    for a, b, c in zip(first.trajectories, again.trajectories, third.trajectories, strict=True):
+        np.testing.assert_array_equal(a.q, b.q)
+        np.testing.assert_array_equal(a.q, c.q)
+    assert plan(6).angle_rad != first.angle_rad
+    alpha_p, _ = potential_direction(objects[0].centroid, others, support)
+    assert first.potential_angle_rad == alpha_p
+
+
+def test_a_push_with_a_rotation_turns_the_hand_about_the_target(planner):
+    support = table()
+    target = box("tea", 0.68, -0.1)
+    plan = planner.plan(
+        0.0, support, [target], target=target.centroid, target_name="tea",
+        rotation=math.radians(10),
+    )  # fmt: skip
+    assert plan.ok, plan.detail
+    (line,) = plan.trajectory("push")
+    kin = Kinematics(planner.robot)
+    R0 = kin.T_base_frame(line.q[0], FETCH_GRIPPER_FRAME)[:3, :3]
+    R1 = kin.T_base_frame(line.q[-1], FETCH_GRIPPER_FRAME)[:3, :3]
+    turn = R1 @ R0.T
+    assert math.degrees(math.atan2(turn[1, 0], turn[0, 0])) == pytest.approx(10.0, abs=0.01)
+    assert abs(turn[2, 2] - 1.0) < 1e-6  # about the support's normal only
+
+
+def test_grasp_plans(planner):
+    support = table()
+    block = box("block", 0.68, 0.0, size=(0.05, 0.05, 0.1))
+    T = np.eye(4)
+    T[:3, :3] = np.column_stack([[0, 0, -1.0], [0, 1, 0], [1, 0, 0]])  # from above
+    T[:3, 3] = [0.68, 0.0, TABLE_Z + 0.08]
+    plan = planner.plan_grasp(T, support, [block], target_name="block")
+    assert plan.ok, plan.detail
+    assert [t.label for t in plan.trajectories][-2:] == ["reach", "lift"]
+    fingers = [planner.robot.joint_index("l_gripper_finger_joint")]
+    assert plan.trajectory("reach")[0].q[0][fingers] == pytest.approx(0.05)
+    low = T.copy()
+    low[:3, 3] = [0.68, 0.0, TABLE_Z - 0.02]  # the fingers would go through the table
+    refused = planner.plan_grasp(low, support, [block], target_name="block")
+    assert not refused.ok and refused.reason == COLLISION
