@@ -248,6 +248,15 @@ class Pipeline:
                 )
                 if plan.deferred:
                     self._event(meas, "split_deferred", map=k, segments=plan.deferred)
+                for segs, shift, turn in plan.stationary:
+                    self._event(
+                        meas,
+                        "split_rejected",
+                        map=k,
+                        segments=segs,
+                        displacement_m=round(shift, 4),
+                        rotation_rad=round(turn, 4),
+                    )
                 if plan.splits:
                     plans[k] = plan
                     continue

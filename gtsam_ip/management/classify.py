@@ -4,9 +4,13 @@ For frame i and each map k every non-ignored segment falls in exactly one of thr
 
 - registered S_r^k: it followed the map's dominant motion, ``|S ∩ I| / D > delta_r`` with
   D the configured denominator (``|S ∩ J|`` by default, the paper's ``|S|`` as an option)
-  and at least ``min_registered_inliers`` inliers; a plane segment is registered when its
-  plane is an inlier of a plane landmark of the map and its points, if any matched, pass
-  the ratio (method.md decision 2);
+  and at least ``min_registered_inliers`` inliers. A plane segment's points decide the same
+  way when some of them matched (its plane being an inlier stands in for the minimum inlier
+  count); a plane segment without matched points is registered when its plane is an inlier
+  of a plane landmark of the map (method.md decision 2, where the plane alone decided: on
+  real sensors a plane fitted to noisy depth misses its landmark's gates often while its
+  texture registers, and a push along the table keeps the table plane an inlier of the
+  pushed object's motion, so the points are the better witness);
 - matched S_m^k: otherwise, when ``|S ∩ J| > alpha_m``: the map's descriptors were seen
   again but did not follow its motion;
 - unmatched S_u^k: the rest.
@@ -57,12 +61,15 @@ def classify_segment(counts: SegmentCounts, is_plane: bool, config: ManagementCo
     )
     ratio = counts.num_inliers / denominator if denominator else 0.0
     points_follow = ratio > config.registered_ratio
-    if is_plane:
-        # A plane segment follows the map when its plane is an inlier; its points, if any
-        # could be registered, must agree.
-        if counts.plane_inlier and (denominator == 0 or points_follow):
+    enough = counts.num_inliers >= config.min_registered_inliers
+    if is_plane and denominator == 0:
+        # No point to judge by: the plane decides.
+        if counts.plane_inlier:
             return REGISTERED
-    elif points_follow and counts.num_inliers >= config.min_registered_inliers:
+    elif points_follow and (enough or (is_plane and counts.plane_inlier)):
+        # The points decide, for planes too: a plane fitted to noisy depth can miss its
+        # landmark's gates while its texture registers, and an in-plane push keeps the
+        # plane an inlier of the pushed object's motion while the table's points stay.
         return REGISTERED
     if counts.num_matched > config.matched_threshold:
         return MATCHED

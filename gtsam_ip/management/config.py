@@ -70,6 +70,22 @@ class ManagementConfig(ConfigSection):
         3.1416,
         doc="... and this rotation (rad) form one moved map; others form maps of their own.",
     )
+    split_min_displacement_m: float = bounded(
+        0.02,
+        0.0,
+        1.0,
+        doc="A group of matched segments splits off only when its own motion moves its centroid "
+        "more than this (m, at 1 m depth; times depth^2 beyond, as the registration's inlier "
+        "threshold) from where the dominant motion puts it ...",
+    )
+    split_min_rotation_rad: float = bounded(
+        0.087,
+        0.0,
+        3.1416,
+        doc="... or turns it more than this (rad); otherwise the segments followed the map up to "
+        "the noise of a poorly registered frame (real sensors: motion blur, colour-depth "
+        "offsets) and nothing splits.",
+    )
     split_landmark_radius_m: float = bounded(
         0.02,
         0.0,

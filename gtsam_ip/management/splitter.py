@@ -78,6 +78,9 @@ class SplitPlan:
     groups: list[MovedGroup]
     deferred: list[int]  # matched segments that could not be registered alone
     mode: str
+    #: Matched segments whose own motion equals the dominant one within the split's minimum
+    #: motion: (segments, displacement m, rotation rad); they do not split.
+    stationary: list[tuple[list[int], float, float]] = field(default_factory=list)
 
     @property
     def splits(self) -> bool:
@@ -137,6 +140,7 @@ def plan_split(
                 s,
                 r.reason,
             )
+    stationary: list[tuple[list[int], float, float]] = []
     # Greedy grouping, strongest registration first.
     posed.sort(key=lambda sr: (-len(sr[1].inlier_points), sr[0]))
     clusters: list[list[tuple[int, RegistrationResult]]] = []
@@ -157,6 +161,14 @@ def plan_split(
         if len(segs) > 1:
             joint = register_segments(meas, view, segs, reg_config, seed=seed, matches=unexplained)
             r = joint if joint.success else r
+        shift, turn, depth = motion_difference(meas, registration, r)
+        # Like the registration's inlier threshold, the noise grows with depth squared.
+        min_shift = config.split_min_displacement_m * max(1.0, depth**2)
+        if shift < min_shift and turn < config.split_min_rotation_rad:
+            # The segments' own motion is the dominant one up to noise (a poorly registered
+            # frame, not a push): nothing moved apart.
+            stationary.append((segs, shift, turn))
+            continue
         groups.append(
             MovedGroup(
                 segs,
@@ -175,7 +187,9 @@ def plan_split(
         g.plane_landmarks -= taken_planes
         taken_planes |= g.plane_landmarks
     groups = [g for g in groups if g.point_landmarks or g.plane_landmarks]
-    plan = SplitPlan(parent.id, registration, sorted(registered), groups, deferred, "history")
+    plan = SplitPlan(
+        parent.id, registration, sorted(registered), groups, deferred, "history", stationary
+    )
     if parent.static:
         plan = _static_keeps_support_plane(plan, meas, parent, config)
     return plan
@@ -227,8 +241,24 @@ def _static_keeps_support_plane(
         )
         groups = [was_dominant, *others]
         groups = [h for h in groups if h.point_landmarks or h.plane_landmarks]
-        return SplitPlan(plan.parent_id, r, list(g.segments), groups, plan.deferred, plan.mode)
+        return SplitPlan(
+            plan.parent_id, r, list(g.segments), groups, plan.deferred, plan.mode, plan.stationary
+        )
     return plan
+
+
+def motion_difference(
+    meas: FrameMeasurements, dominant: RegistrationResult, own: RegistrationResult
+) -> tuple[float, float, float]:
+    """How far apart two registrations of one frame put a segment: the displacement (m) of
+    the centroid of ``own``'s inlier points between the two poses, the rotation (rad) of
+    ``inv(T_dominant) @ T_own``, and the centroid's depth (m)."""
+    p = meas.points.p_cam[np.asarray(own.inlier_points, dtype=np.int64)]
+    c = p.mean(axis=0) if len(p) else np.zeros(3)
+    a = transform_points(dominant.T_map_cam, c[None])[0]
+    b = transform_points(own.T_map_cam, c[None])[0]
+    _, turn = pose_delta(dominant.T_map_cam, own.T_map_cam)
+    return float(np.linalg.norm(a - b)), float(turn), float(abs(c[2]))
 
 
 def execute_split(

@@ -50,7 +50,12 @@ PAPER = ManagementConfig(registered_denominator="segment")
         (SegmentCounts(0, 0, 0, plane_inlier=True), True, CFG, REGISTERED),
         # The plane is an inlier (an in-plane motion keeps it one) but its points moved.
         (SegmentCounts(50, 1, 40, plane_inlier=True), True, CFG, MATCHED),
-        (SegmentCounts(50, 30, 32, plane_inlier=False), True, CFG, MATCHED),
+        # Its points decide when they can: a plane missed by its landmark's gates but whose
+        # texture follows is registered; three inliers alone are too few without the plane.
+        (SegmentCounts(50, 30, 32, plane_inlier=False), True, CFG, REGISTERED),
+        (SegmentCounts(50, 3, 3, plane_inlier=False), True, CFG, UNMATCHED),
+        (SegmentCounts(50, 3, 3, plane_inlier=True), True, CFG, REGISTERED),
+        (SegmentCounts(0, 0, 0, plane_inlier=False), True, CFG, UNMATCHED),
     ],
 )
 def test_each_classification_outcome(counts, plane, config, expected):
