@@ -9,7 +9,8 @@ Conventions
   (``p_world = T_world_cam @ p_cam``). The camera frame is the optical frame
   (z forward, x right, y down).
 - ``instance_mask``: ``(H, W)`` int32, the object index per pixel, -1 where no
-  object (table, robot, pusher, background).
+  object (table, the floating finger, background), :data:`ROBOT_MASK_VALUE` where the
+  robot is (a value of its own, never an object's; the largest a 16-bit mask holds).
 """
 
 from __future__ import annotations
@@ -155,13 +156,22 @@ class Intrinsics:
 FETCH_HEAD_CAMERA = Intrinsics(fx=554.257, fy=554.257, cx=320.5, cy=240.5, width=640, height=480)
 
 
+#: The instance-mask value of the robot's pixels.
+ROBOT_MASK_VALUE = 65534
+
+
 @dataclass
 class FrameGroundTruth:
-    """Ground truth of one frame; every field may be missing."""
+    """Ground truth of one frame; every field may be missing.
+
+    ``joint_positions``: the robot's joint positions (joint name -> rad or m) when the frame
+    was taken, for recordings of a simulated robot (empty otherwise).
+    """
 
     T_world_cam: np.ndarray | None = None
     T_world_obj: dict[str, np.ndarray] = field(default_factory=dict)
     instance_mask: np.ndarray | None = None
+    joint_positions: dict[str, float] = field(default_factory=dict)
 
 
 @dataclass

@@ -5,7 +5,8 @@
     python tools/gen_config_doc.py --check    # exit 1 when it is out of date
 
 One table per section of ``gtsam_ip.pipeline.PipelineConfig`` (the file of
-``gtsam-ip run --config``), then the simulator's ``NoiseConfig`` and ``WorldConfig``.
+``gtsam-ip run --config``), then the simulator's ``NoiseConfig`` and ``WorldConfig`` and the
+robot's ``RobotConfig``.
 Keys, defaults, ranges, choices and meanings come from the dataclasses through
 ``gtsam_ip.config_doc.describe``; the prose around them lives here.
 """
@@ -71,8 +72,9 @@ parameters"); they are marked **Paper** in the tables.
 """
 
 PAPER_LATER = """\
-The push-angle spread (σ_p = 0.4 rad) is not a configuration key yet: pushing comes with the
-robot. The paper's other settings are this project's choices, documented per key below.
+The push-angle spread (σ_p = 0.4 rad) is a robot setting, `RobotConfig.push.sigma_rad`
+(section "Robot" below). The paper's other settings are this project's choices, documented
+per key below.
 """
 
 SECTIONS = [
@@ -144,6 +146,24 @@ SIM_SECTIONS = [
 ]
 
 
+ROBOT_INTRO = """\
+## Robot
+
+`gtsam_ip.robot.config.RobotConfig` holds the robot side: inverse kinematics, collision
+checks, motion timing and the push primitive (`gtsam_ip.robot`, no pybullet inside). The
+simulator's Fetch uses the defaults; from Python pass a `RobotConfig` to the planners
+(`make_ik(chain, config.ik)`, `PushPlanner(..., config)`). The paper's σ_p = 0.4 rad is
+`push.sigma_rad`.
+"""
+
+ROBOT_SECTIONS = [
+    ("ik", "`RobotConfig.ik` (`IKConfig`): inverse kinematics of the gripper frame."),
+    ("collision", "`RobotConfig.collision` (`CollisionConfig`): coal collision checks."),
+    ("motion", "`RobotConfig.motion` (`MotionConfig`): joint trajectories' timing."),
+    ("push", "`RobotConfig.push` (`PushConfig`): the push primitive (method.md, Pushing)."),
+]
+
+
 def _cell(text: str) -> str:
     return text.replace("|", "\\|")
 
@@ -189,6 +209,14 @@ def render() -> str:
         cls = getattr(importlib.import_module(module), cls_name)
         out += [f"### `{cls_name}`", "", f"`{module}.{cls_name}`: {what}", ""]
         out += _table(describe(cls), repr)
+        out.append("")
+    out.append(ROBOT_INTRO)
+    from gtsam_ip.robot.config import RobotConfig
+
+    robot = describe(RobotConfig())
+    for section, what in ROBOT_SECTIONS:
+        out += [f"### `{section}`", "", what, ""]
+        out += _table([d for d in robot if d.section == section], repr)
         out.append("")
     text = "\n".join(out)
     return text.rstrip("\n") + "\n"

@@ -6,7 +6,14 @@ import argparse
 import dataclasses
 from pathlib import Path
 
-from gtsam_ip.cli.common import add_write_options, check_output, progress, write_options
+from gtsam_ip.cli.common import (
+    add_write_options,
+    check_output,
+    non_negative_int,
+    positive_int,
+    progress,
+    write_options,
+)
 
 HELP = """\
 Record a scene of the pybullet tabletop (headless) as an RGB-D sequence with ground
@@ -48,7 +55,9 @@ def add_parser(sub) -> None:
     p.add_argument("scene", metavar="SCENE", help="scene YAML file or shipped scene name")
     p.add_argument("--out", type=Path, required=True, metavar="PATH", help="output sequence")
     p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise (%(default)s)")
-    p.add_argument("--frames", type=int, metavar="N", help="number of frames (see above)")
+    p.add_argument(
+        "--frames", type=positive_int, metavar="N", help="number of frames, N >= 1 (see above)"
+    )
     p.add_argument(
         "--renderer",
         choices=("auto", "egl", "tiny"),
@@ -61,7 +70,7 @@ def add_parser(sub) -> None:
     )
     p.add_argument(
         "--push-seed",
-        type=int,
+        type=non_negative_int,
         metavar="N",
         help="seed of the arm's planned push angles (default: the scene's push_seed)",
     )
@@ -79,10 +88,6 @@ def run(args: argparse.Namespace) -> int:
     from gtsam_ip.sim.recorder import Recorder
     from gtsam_ip.sim.scene import load_scene
 
-    if args.frames is not None and args.frames < 1:
-        raise InputError(None, f"--frames must be at least 1, got {args.frames}")
-    if args.push_seed is not None and args.push_seed < 0:
-        raise InputError(None, f"--push-seed must be at least 0, got {args.push_seed}")
     check_output(args.out, args.overwrite)
     fmt = args.format or detect_write_format(args.out)
     scene = load_scene(resolve_data_file(args.scene, SCENES_DIR, (".yaml", ".yml")))

@@ -1049,10 +1049,10 @@ class _BagWriter(SequenceWriter):
         sink.write(options.depth_camera_info_topic, CAMERA_INFO, depth_info, t_depth)
 
         if robot is not None:
-            # A simulated robot's frames carry their joint positions (gtsam_ip.sim.world's
-            # SimFrameGroundTruth); otherwise the scene document's hold for every frame.
+            # A simulated robot's frames carry their joint positions; otherwise the scene
+            # document's hold for every frame.
             positions = robot.positions
-            moving = getattr(frame.ground_truth, "joint_positions", None)
+            moving = frame.ground_truth.joint_positions if frame.ground_truth else None
             if moving:
                 names = zip(robot.joint_names, robot.positions, strict=True)
                 positions = np.array([moving.get(n, v) for n, v in names], dtype=np.float64)

@@ -31,7 +31,7 @@ import numpy as np
 from gtsam_ip.errors import ConfigError
 from gtsam_ip.geometry import R_to_quat_xyzw, inv_T
 from gtsam_ip.sim.scene import ROBOT_JOINT_NAMES, ObjectPushSpec, PushSpec
-from gtsam_ip.types import RGBDFrame
+from gtsam_ip.types import ROBOT_MASK_VALUE, RGBDFrame
 
 if TYPE_CHECKING:
     from gtsam_ip.robot.config import RobotConfig
@@ -44,10 +44,9 @@ log = logging.getLogger(__name__)
 #: Instance-mask value of the finger's pixels (the value of table and background, as before
 #: the robot came: finger recordings keep their masks).
 FINGER_MASK_VALUE = -1
-#: Instance-mask value of the Fetch's pixels: its own, never an object's index. It is the
-#: largest value the recordings' 16-bit masks hold (stored as value + 1: 0 = none), so it
-#: survives every sequence format; a negative value below -1 would not.
-ROBOT_MASK_VALUE = 65534
+#: Instance-mask value of the Fetch's pixels (gtsam_ip.types): its own, never an object's
+#: index. It is the largest value the recordings' 16-bit masks hold (stored as value + 1:
+#: 0 = none), so it survives every sequence format; a negative value below -1 would not.
 
 
 @dataclass

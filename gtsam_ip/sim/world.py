@@ -27,7 +27,7 @@ import re
 import tempfile
 import threading
 import weakref
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -61,7 +61,6 @@ __all__ = [
     "RENDERERS",
     "GraspResult",
     "PushResult",
-    "SimFrameGroundTruth",
     "World",
     "WorldConfig",
     "check_overlaps",
@@ -164,14 +163,6 @@ class WorldConfig(ConfigSection):
                 f"WorldConfig.park_distance_m = {self.park_distance_m} must exceed far_m "
                 f"= {self.far_m} so that the parked finger is never rendered"
             )
-
-
-@dataclass
-class SimFrameGroundTruth(FrameGroundTruth):
-    """A simulated frame's ground truth; with the Fetch simulated (``pusher: arm``) also its
-    joint positions at the frame (model joint names, radians or metres)."""
-
-    joint_positions: dict[str, float] = field(default_factory=dict)
 
 
 def push_render_steps(
@@ -647,17 +638,14 @@ class World:
             rgb = self._noise.apply_rgb(rgb, self._rng)
         if timestamp_ns is None:
             timestamp_ns = round(self.sim_time_s * 1e9)
-        if isinstance(self.actuator, FetchArm):
-            truth: FrameGroundTruth = SimFrameGroundTruth(
-                T_world_cam=T.copy(),
-                T_world_obj=self.object_poses(),
-                instance_mask=mask,
-                joint_positions=self.actuator.joint_positions(),
-            )
-        else:
-            truth = FrameGroundTruth(
-                T_world_cam=T.copy(), T_world_obj=self.object_poses(), instance_mask=mask
-            )
+        truth = FrameGroundTruth(
+            T_world_cam=T.copy(),
+            T_world_obj=self.object_poses(),
+            instance_mask=mask,
+            joint_positions=(
+                self.actuator.joint_positions() if isinstance(self.actuator, FetchArm) else {}
+            ),
+        )
         return RGBDFrame(
             rgb=rgb,
             depth=depth,

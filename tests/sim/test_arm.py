@@ -17,7 +17,8 @@ from gtsam_ip.robot.model import FETCH_ARM_JOINTS, load_fetch
 from gtsam_ip.sim.noise import NoiseConfig
 from gtsam_ip.sim.recorder import Recorder
 from gtsam_ip.sim.scene import ObjectPushSpec, PushSpec, Scene, load_scene
-from gtsam_ip.sim.world import ROBOT_MASK_VALUE, SimFrameGroundTruth, World
+from gtsam_ip.sim.world import World
+from gtsam_ip.types import ROBOT_MASK_VALUE
 from tests.sim.test_world import assert_tucked
 
 
@@ -156,7 +157,7 @@ def test_joint_states_in_the_frames_and_in_the_recording(tmp_path):
     assert doc["joint_names"] == list(robot.joint_names) and doc["pusher"] == "arm"
     q_rest = dict(zip(doc["joint_names"], doc["positions"], strict=True))
     assert q_rest["shoulder_pan_joint"] == 1.32 and q_rest["torso_lift_joint"] == 0.35
-    assert all(isinstance(f.ground_truth, SimFrameGroundTruth) for f in frames)
+    assert all(f.ground_truth.joint_positions for f in frames)
     joints = [f.ground_truth.joint_positions for f in frames]
     assert set(joints[0]) == set(robot.joint_names)
     assert max(abs(joints[0][n] - q_rest[n]) for n in q_rest) < 1e-3  # tucked
