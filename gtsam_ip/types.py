@@ -165,13 +165,16 @@ class FrameGroundTruth:
     """Ground truth of one frame; every field may be missing.
 
     ``joint_positions``: the robot's joint positions (joint name -> rad or m) when the frame
-    was taken, for recordings of a simulated robot (empty otherwise).
+    was taken, and ``link_transforms``: its link tree then, ``(parent link, child link,
+    T_parent_child, fixed)`` per URDF joint (what /tf and /tf_static carry), for recordings
+    of a simulated robot (empty otherwise).
     """
 
     T_world_cam: np.ndarray | None = None
     T_world_obj: dict[str, np.ndarray] = field(default_factory=dict)
     instance_mask: np.ndarray | None = None
     joint_positions: dict[str, float] = field(default_factory=dict)
+    link_transforms: list[tuple[str, str, np.ndarray, bool]] = field(default_factory=list)
 
 
 @dataclass

@@ -877,6 +877,10 @@ class _Sink:
         self._connections: dict[str, Connection] = {}
         self._serialize = store.serialize_ros1 if ros1 else store.serialize_cdr
 
+    def wrote(self, topic: str) -> bool:
+        """Whether a message was written on ``topic`` already."""
+        return topic in self._connections
+
     def write(
         self, topic: str, msgtype: str, msg: Any, time_ns: int, latched: bool = False
     ) -> None:
@@ -1058,10 +1062,28 @@ class _BagWriter(SequenceWriter):
                 positions = np.array([moving.get(n, v) for n, v in names], dtype=np.float64)
             joints = make.joint_state(make.header(t, "", seq), robot.joint_names, positions)
             sink.write(JOINT_STATES_TOPIC, JOINT_STATE, joints, t)
-            mount = make.transform_stamped(
-                make.header(t, BASE_FRAME, seq), frame.frame_id, robot.T_base_cam
-            )
-            sink.write(TF_TOPIC, TF_MESSAGE, make.tf_message([mount]), t)
+            links = frame.ground_truth.link_transforms if frame.ground_truth else []
+            if links:
+                # A simulated robot's link tree, as its state publisher sends it: the moving
+                # joints on /tf every frame, the fixed ones once on /tf_static (latched).
+                moving = [
+                    make.transform_stamped(make.header(t, parent, seq), child, T)
+                    for parent, child, T, fixed in links
+                    if not fixed
+                ]
+                sink.write(TF_TOPIC, TF_MESSAGE, make.tf_message(moving), t)
+                if not sink.wrote(TF_STATIC_TOPIC):
+                    fixed = [
+                        make.transform_stamped(make.header(t, parent, seq), child, T)
+                        for parent, child, T, fixed in links
+                        if fixed
+                    ]
+                    sink.write(TF_STATIC_TOPIC, TF_MESSAGE, make.tf_message(fixed), t, latched=True)
+            else:
+                mount = make.transform_stamped(
+                    make.header(t, BASE_FRAME, seq), frame.frame_id, robot.T_base_cam
+                )
+                sink.write(TF_TOPIC, TF_MESSAGE, make.tf_message([mount]), t)
 
         gt = frame.ground_truth
         if gt is None:

@@ -47,6 +47,18 @@ class Kinematics:
         pin.framesForwardKinematics(self.robot.model, self._data, self.robot.check(q))
         return {f: self._data.oMf[i].homogeneous.copy() for f, i in zip(frames, ids, strict=True)}
 
+    def link_transforms(self, q: np.ndarray) -> list[tuple[str, str, np.ndarray, bool]]:
+        """Every URDF joint's ``(parent link, child link, T_parent_child, fixed)`` at ``q``:
+        the transforms a robot's state publisher sends (moving joints on /tf, fixed ones on
+        /tf_static)."""
+        poses = self.frame_poses(q)
+        out = []
+        for _, kind, parent, child in self.robot.link_tree:
+            if parent in poses and child in poses:
+                T = np.linalg.inv(poses[parent]) @ poses[child]  # noqa: N806
+                out.append((parent, child, T, kind == "fixed"))
+        return out
+
     def frame_jacobian(
         self, q: np.ndarray, frame: str, reference: str = "world_aligned"
     ) -> np.ndarray:

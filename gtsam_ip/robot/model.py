@@ -122,6 +122,9 @@ class RobotModel:
     revolute: np.ndarray  # (n,) bool: revolute (2 pi-periodic) joints; the others are prismatic
     continuous: tuple[str, ...]  # joints that are continuous in the URDF
     link_names: tuple[str, ...]  # the URDF's links, in the model's frame order
+    #: The URDF's joint tree: (joint name, URDF joint type, parent link, child link), in file
+    #: order; what robot_state_publisher turns into /tf (moving joints) and /tf_static (fixed).
+    link_tree: tuple[tuple[str, str, str, str], ...] = ()
 
     @property
     def n(self) -> int:
@@ -223,6 +226,16 @@ def load_robot(urdf: str | Path) -> RobotModel:
             raise InputError(urdf, f"joint {model.names[jid]!r} of type {kind} is not supported")
         revolute.append(kind in _REVOLUTE_JOINTS)
     links = tuple(f.name for f in model.frames if f.type == pin.FrameType.BODY)
+    tree = tuple(
+        (
+            j.get("name", ""),
+            j.get("type", ""),
+            j.find("parent").get("link", ""),
+            j.find("child").get("link", ""),
+        )
+        for j in ET.fromstring(xml).iter("joint")
+        if j.find("parent") is not None and j.find("child") is not None
+    )
     return RobotModel(
         urdf_path=urdf,
         urdf_xml=xml,
@@ -233,6 +246,7 @@ def load_robot(urdf: str | Path) -> RobotModel:
         revolute=np.array(revolute, dtype=bool),
         continuous=continuous,
         link_names=links,
+        link_tree=tree,
     )
 
 

@@ -273,6 +273,7 @@ class FetchArm(Actuator):
     mask_value = ROBOT_MASK_VALUE
 
     def __init__(self, world: World, robot_config: RobotConfig):
+        from gtsam_ip.robot.kinematics import Kinematics
         from gtsam_ip.robot.model import FETCH_GRIPPER_JOINTS, FETCH_URDF, fetch_tuck, load_fetch
         from gtsam_ip.robot.push import PushPlanner
 
@@ -280,6 +281,7 @@ class FetchArm(Actuator):
         spec = world.scene.robot
         assert spec is not None  # the scene parser requires it for pusher: arm
         self.robot = load_fetch()
+        self._kinematics = Kinematics(self.robot)
         self.robot_config = robot_config
         head = dict(zip(ROBOT_JOINT_NAMES, spec.joint_positions, strict=True))
         self.q_rest = fetch_tuck(self.robot, self.robot.configuration(head))
@@ -328,6 +330,10 @@ class FetchArm(Actuator):
         w = self.world
         states = w._p.getJointStates(self.body, self._bullet_joints, physicsClientId=w.client)
         return {n: float(s[0]) for n, s in zip(self.robot.joint_names, states, strict=True)}
+
+    def link_transforms(self) -> list[tuple[str, str, np.ndarray, bool]]:
+        """The link tree at the measured configuration (``Kinematics.link_transforms``)."""
+        return self._kinematics.link_transforms(self.q())
 
     def q(self) -> np.ndarray:
         """The measured configuration (model joint order)."""

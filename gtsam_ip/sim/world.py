@@ -623,8 +623,8 @@ class World:
         Returns the frame with noise applied (when the world has a noise model) and its
         ground truth: the camera pose, every object's pose, the instance mask (object index
         per pixel; -1 for table, finger and background, :data:`ROBOT_MASK_VALUE` (65534)
-        for the Fetch) and, with the Fetch, its joint positions. ``timestamp_ns`` defaults to
-        the simulated time.
+        for the Fetch) and, with the Fetch, its joint positions and link transforms.
+        ``timestamp_ns`` defaults to the simulated time.
         """
         T = self.scene.T_world_cam() if T_world_cam is None else np.asarray(T_world_cam, float)
         cfg = self.config
@@ -639,13 +639,11 @@ class World:
         if timestamp_ns is None:
             timestamp_ns = round(self.sim_time_s * 1e9)
         truth = FrameGroundTruth(
-            T_world_cam=T.copy(),
-            T_world_obj=self.object_poses(),
-            instance_mask=mask,
-            joint_positions=(
-                self.actuator.joint_positions() if isinstance(self.actuator, FetchArm) else {}
-            ),
+            T_world_cam=T.copy(), T_world_obj=self.object_poses(), instance_mask=mask
         )
+        if isinstance(self.actuator, FetchArm):
+            truth.joint_positions = self.actuator.joint_positions()
+            truth.link_transforms = self.actuator.link_transforms()
         return RGBDFrame(
             rgb=rgb,
             depth=depth,

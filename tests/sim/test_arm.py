@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from gtsam_ip.errors import ConfigError, SceneError
-from gtsam_ip.geometry import inv_T, transform_points
+from gtsam_ip.geometry import inv_T, quat_xyzw_to_R, transform_points
 from gtsam_ip.paths import SCENES_DIR
 from gtsam_ip.robot.model import FETCH_ARM_JOINTS, load_fetch
 from gtsam_ip.sim.noise import NoiseConfig
@@ -175,6 +175,36 @@ def test_joint_states_in_the_frames_and_in_the_recording(tmp_path):
         expected = [frame.ground_truth.joint_positions[n] for n in msg.name]
         np.testing.assert_allclose(msg.position, expected, atol=1e-12)
         assert msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec == frame.timestamp_ns
+    # /tf and /tf_static carry the link tree as a robot's state publisher sends it: the
+    # chain base_link -> ... -> the optical frame is the camera mount.
+    with AnyReader([path]) as reader:
+        tf = [c for c in reader.connections if c.topic == "/tf"]
+        static = [c for c in reader.connections if c.topic == "/tf_static"]
+        per_frame = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages(tf)]
+        (fixed,) = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages(static)]
+    assert len(per_frame) == len(frames)
+
+    def tree_of(*messages):
+        out = {}
+        for m in messages:
+            for t in m.transforms:
+                q, p = t.transform.rotation, t.transform.translation
+                T = np.eye(4)  # noqa: N806
+                T[:3, :3] = quat_xyzw_to_R([q.x, q.y, q.z, q.w])
+                T[:3, 3] = [p.x, p.y, p.z]
+                out[t.child_frame_id] = (t.header.frame_id, T)
+        return out
+
+    for msg, frame in zip(per_frame, frames, strict=True):
+        links = tree_of(fixed, msg)
+        T, name = np.eye(4), frame.frame_id  # noqa: N806
+        while name != "base_link":
+            parent, T_parent_child = links[name]  # noqa: N806
+            T, name = T_parent_child @ T, parent  # noqa: N806
+        # The measured head joints (position control) are within 1e-6 of the commanded ones.
+        np.testing.assert_allclose(T, np.array(doc["T_base_cam"]), atol=1e-5)
+    moving = {t.child_frame_id for t in per_frame[0].transforms}
+    assert "shoulder_pan_link" in moving and "head_camera_rgb_optical_frame" not in moving
 
 
 def test_gripper_grasp_and_the_step_api(tmp_path):
