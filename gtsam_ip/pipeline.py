@@ -15,6 +15,8 @@ frame loop: the CLI, the tools, the fixtures and the tests all use it.
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import logging
 import time
 from collections.abc import Callable, Sequence
@@ -29,12 +31,13 @@ from gtsam_ip.errors import GtsamIpError, InputError
 from gtsam_ip.frontend.config import FrontendConfig
 from gtsam_ip.frontend.extractor import FrontEnd
 from gtsam_ip.frontend.measurements import FrameMeasurements
+from gtsam_ip.geometry import inv_T, pose_delta
 from gtsam_ip.management.classify import MATCHED, REGISTERED, SegmentClasses, classify_frame
 from gtsam_ip.management.config import ManagementConfig
 from gtsam_ip.management.contamination import find_contamination, maps_at_risk
-from gtsam_ip.management.mapset import FrameRegistration, MapSet, MapTrack
+from gtsam_ip.management.mapset import DenseReference, FrameRegistration, MapSet, MapTrack
 from gtsam_ip.management.novel import assign_novel, novel_segments
-from gtsam_ip.management.refine import FrameInliers, refine_frames
+from gtsam_ip.management.refine import FrameInliers, refine_frames, replay_fusion
 from gtsam_ip.management.splitter import (
     DOMINANT,
     SplitChild,
@@ -45,6 +48,14 @@ from gtsam_ip.management.splitter import (
 from gtsam_ip.mapping.config import MapConfig
 from gtsam_ip.mapping.object_map import ObjectMap
 from gtsam_ip.registration.config import RegistrationConfig
+from gtsam_ip.registration.dense import (
+    DenseImage,
+    dense_image,
+    fuse,
+    fusion_weight,
+    sparse_sigma_m,
+)
+from gtsam_ip.registration.dense import align as dense_align
 from gtsam_ip.results import (
     FrameReport,
     MapFrameReport,
@@ -119,8 +130,13 @@ class Pipeline:
             self._gt_T_world_cam[frame.index] = frame.ground_truth.T_world_cam
         if frame.depth_timestamp_ns is not None:
             self._depth_offsets_ns.append(frame.depth_offset_ns)
+        beside = None
+        if self.config.registration.dense_refine:
+            # The dense stage's image and its alignments from each map's constant-velocity
+            # guess need no keypoints: they run while SIFT computes (a core is free then).
+            beside = functools.partial(self._dense_guesses, frame)
         try:
-            meas = self.frontend.process(frame)
+            meas = self.frontend.process(frame, beside_sift=beside)
         except InputError as exc:
             return self.skip(frame.index, f"unusable frame: {exc}", frame.timestamp_ns)
         timing = {f"frontend_{k}": v for k, v in meas.timing_ms.items() if k != "total"}
@@ -214,6 +230,13 @@ class Pipeline:
         for c in contamination:
             self._event(meas, "contamination_skip", **c.to_dict())
         foreign = _foreign_points(regs)
+        dense_frame = None
+        if cfg.registration.dense_refine and meas.frame is not None:
+            # 1b. Each map's sparse pose refined against its previous frame (dense.py).
+            t_dense = time.perf_counter()
+            dense_frame = self._refine_dense(meas, regs)
+            report.timing_ms["dense"] = (time.perf_counter() - t_dense) * 1e3
+            t += time.perf_counter() - t_dense  # "mapping" is the rest
 
         # 2. Which maps split, which want a keyframe.
         plans: dict[str, SplitPlan] = {}
@@ -310,8 +333,92 @@ class Pipeline:
                 self._track_frame(self.maps[k], meas, regs[k].result)
 
         report.timing_ms["mapping"] = (time.perf_counter() - t) * 1e3
-        self._remember_segments(meas, self._after_management(classes, novel, children))
+        after = self._after_management(classes, novel, children)
+        if dense_frame is not None:
+            self._update_dense_references(meas, dense_frame, after)
+        self._remember_segments(meas, after)
         self._fill_summary(report)
+
+    def _dense_mask(
+        self, meas: FrameMeasurements, img: DenseImage, k: str, classes: dict
+    ) -> np.ndarray:
+        """The pixels map ``k`` is aligned on: an object map its registered segments; the
+        static map everything but the segments other maps registered and its own matched
+        ones (the parts that moved), so that pixels no segment holds (far background) and
+        segments no map knows yet help it."""
+        s = img.stride
+        h, w = img.depth.shape
+        labels = meas.segment_labels[s // 2 :: s, s // 2 :: s][:h, :w]
+        if not self.maps[k].map.static:
+            return np.isin(labels, list(classes[k].registered))
+        others = set().union(*(c.registered for j, c in classes.items() if j != k))
+        return ~np.isin(labels, list(others | set(classes[k].matched)))
+
+    def _dense_guesses(self, frame: RGBDFrame) -> tuple[DenseImage, dict[str, np.ndarray]]:
+        """The frame's dense image and, for every map with a reference and a previous dense
+        step, its alignment (``T_cur_ref``) from the constant-velocity guess."""
+        cfg = self.config.registration
+        img = dense_image(frame, cfg.dense_stride, cfg.dense_depth_edge_m)
+        out = {}
+        for track in self.maps.active():
+            ref = track.dense_ref
+            if ref is None or ref.step is None or ref.sparse_weight > cfg.dense_skip_weight:
+                continue
+            T = dense_align(ref.image, img, inv_T(ref.step), cfg)  # noqa: N806
+            if T is not None:
+                out[track.id] = T
+        return img, out
+
+    def _refine_dense(self, meas: FrameMeasurements, regs: dict[str, FrameRegistration]):
+        """Fuse each registered map's sparse pose with its dense step (the module docstring
+        of :mod:`gtsam_ip.registration.dense`); returns the frame's dense image.
+
+        The alignment ran beside SIFT from the constant-velocity guess; when it disagrees
+        with the sparse relative motion beyond the correction gate (a push, a jerk), it runs
+        again from the sparse one. The current image is not masked: the reference is (to the
+        map's segments when it was taken), and pixels that moved since fail the depth test.
+        """
+        cfg = self.config.registration
+        if isinstance(meas.beside_sift, tuple):
+            img, guessed = meas.beside_sift
+        else:
+            img, guessed = dense_image(meas.frame, cfg.dense_stride, cfg.dense_depth_edge_m), {}
+        for k, fr in regs.items():
+            track, r = self.maps[k], fr.result
+            ref = track.dense_ref
+            if not r.success or ref is None:
+                continue
+            sigma = sparse_sigma_m(r.diagnostics.get("inlier_rmse_m"), len(r.inlier_points))
+            track.sparse_weight = fusion_weight(sigma, cfg.dense_sigma_m)
+            if track.sparse_weight > cfg.dense_skip_weight:
+                continue  # the sparse fit is tight: the dense step would not move it
+            T_sparse = inv_T(r.T_map_cam) @ ref.T_map_cam  # noqa: N806 - T_cur_ref
+            T_cur_ref = guessed.get(k)  # noqa: N806
+            if T_cur_ref is None or not _agree(T_cur_ref, T_sparse, cfg):
+                T_cur_ref = dense_align(ref.image, img, T_sparse, cfg)  # noqa: N806
+            if T_cur_ref is None:
+                continue
+            T_ref_cur = inv_T(T_cur_ref)  # noqa: N806
+            fused = fuse(ref.T_map_cam @ T_ref_cur, r.T_map_cam, sigma, cfg.dense_sigma_m)
+            track.dense_links[meas.frame_index] = (ref.frame_index, T_ref_cur, sigma)
+            fr.result = dataclasses.replace(r, T_map_cam=fused)
+        return img
+
+    def _update_dense_references(
+        self, meas: FrameMeasurements, img: DenseImage, after: dict[str, SegmentClasses]
+    ) -> None:
+        """Every map that took part in this frame keeps it as its next dense reference."""
+        for k, c in after.items():
+            track = self.maps[k]
+            T = track.map.frame_pose(meas.frame_index)  # noqa: N806
+            if not track.active or T is None or not c.registered:
+                continue
+            mask = self._dense_mask(meas, img, k, after)
+            old = track.dense_ref
+            step = None if old is None else inv_T(old.T_map_cam) @ T
+            track.dense_ref = DenseReference(
+                meas.frame_index, img.masked(mask), T, step, track.sparse_weight
+            )
 
     def _after_management(
         self, classes: dict[str, SegmentClasses], novel: dict, children: dict[str, list[int]]
@@ -365,6 +472,13 @@ class Pipeline:
             child = self.maps.add(c.map, meas.frame_index, c.T_map_cam)
             if plan.mode == "history":
                 child.inliers = self._inherited_frames(c.map, track.inliers)
+                # Dense steps of earlier frames hold for every part (they moved together);
+                # this frame's holds for the dominant side only.
+                child.dense_links = {
+                    f: link
+                    for f, link in track.dense_links.items()
+                    if f != meas.frame_index or c.role == "dominant"
+                }
             if not c.keyframe and c.registration is not None:
                 self._track_frame(child, meas, c.registration)
             self._event(
@@ -454,6 +568,10 @@ class Pipeline:
                 report.reason = "; ".join(f"map {k}: {v}" for k, v in reasons.items()) or None
         report.keyframe = any(mr.keyframe for mr in report.maps.values()) or report.splits > 0
 
+    def close(self) -> None:
+        """Stop the front end's worker thread."""
+        self.frontend.close()
+
     def finish(self, frames_total: int) -> RunResult:
         """Final optimisation (and refinement) of every map; the result of the run."""
         for track in self.maps.tracks():
@@ -465,7 +583,9 @@ class Pipeline:
                     self.config.registration,
                     self.config.management.min_refine_inliers,
                 )
-        self.frontend.close()
+            if track.dense_links:
+                replay_fusion(track.map, track.dense_links, self.config.registration.dense_sigma_m)
+        self.close()
         return RunResult(
             config=self.config,
             frames_total=frames_total,
@@ -484,6 +604,12 @@ class Pipeline:
             rgb_depth_offset=stamp_offset_summary(np.array(self._depth_offsets_ns, np.int64)),
             sequence_has_camera_ground_truth=bool(self._gt_T_world_cam),
         )
+
+
+def _agree(a: np.ndarray, b: np.ndarray, cfg: RegistrationConfig) -> bool:
+    """Whether two estimates of one motion agree within the dense stage's correction gate."""
+    dt, dr = pose_delta(a, b)
+    return dt <= cfg.dense_max_correction_m and dr <= cfg.dense_max_correction_rad
 
 
 def run_sequence(
@@ -516,7 +642,7 @@ def run_sequence(
             if on_frame is not None:
                 on_frame(report)
     except BaseException:
-        pipe.frontend.close()
+        pipe.close()
         raise
     return pipe.finish(total)
 

@@ -66,8 +66,8 @@ def main() -> int:
     for key in ("frontend", "registration", "mapping", "total"):
         a, b = med(t_one, key), med(t_many, key)
         print(f"{key:<22} {a:8.1f} {b:8.1f} {b / a if a else float('nan'):6.2f}")
-    many.frontend.close()
-    one.frontend.close()
+    many.close()
+    one.close()
     return 0
 
 

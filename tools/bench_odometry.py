@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """Benchmark: gtsam-ip's single-map SLAM against open3d's dense RGB-D odometry.
 
-    python tools/bench_odometry.py SEQUENCE [--max-frames N] [--config FILE]
+    python tools/bench_odometry.py SEQUENCE [--max-frames N] [--config FILE] [--camera NAME]
+                                   [other read options of gtsam-ip run]
 
 Runs both on the same frames of a sequence with ground-truth camera poses and prints
 the relative pose error between consecutive frames (median translation and
@@ -66,8 +67,8 @@ def open3d_odometry(frames):
 def main() -> None:
     import numpy as np
 
+    from gtsam_ip.cli.common import add_read_options, open_input
     from gtsam_ip.eval.trajectory import relative_pose_error
-    from gtsam_ip.io import open_sequence
     from gtsam_ip.pipeline import load_config, run_sequence
 
     ap = argparse.ArgumentParser(
@@ -76,9 +77,10 @@ def main() -> None:
     ap.add_argument("sequence", type=Path)
     ap.add_argument("--max-frames", type=int)
     ap.add_argument("--config", type=Path)
+    add_read_options(ap)  # --camera tum-fr1 etc., as gtsam-ip run takes them
     args = ap.parse_args()
 
-    with open_sequence(args.sequence) as seq:
+    with open_input(args, args.sequence) as seq:
         n = len(seq) if args.max_frames is None else min(len(seq), args.max_frames)
         frames = [seq[i] for i in range(n)]
     gt = {

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Compare configuration variants on one sequence with ground truth.
 
-    python tools/sweep_config.py SEQUENCE [--max-frames N] VARIANT [VARIANT ...]
+    python tools/sweep_config.py SEQUENCE [--max-frames N] [--camera NAME] VARIANT [VARIANT ...]
 
 Each VARIANT is a JSON object of dotted keys to override, e.g. '{}' (the defaults),
 '{"final_refine": false}' or '{"registration.refine_model": "isotropic"}'. The frames
@@ -23,7 +23,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 def main() -> None:
     import numpy as np
 
-    from gtsam_ip.io import open_sequence
+    from gtsam_ip.cli.common import add_read_options, open_input
     from gtsam_ip.pipeline import PipelineConfig, run_sequence
 
     ap = argparse.ArgumentParser(
@@ -32,8 +32,9 @@ def main() -> None:
     ap.add_argument("sequence", type=Path)
     ap.add_argument("variants", nargs="+", type=json.loads, metavar="VARIANT")
     ap.add_argument("--max-frames", type=int)
+    add_read_options(ap)  # --camera tum-fr1 etc., as gtsam-ip run takes them
     args = ap.parse_args()
-    with open_sequence(args.sequence) as seq:
+    with open_input(args, args.sequence) as seq:
         n = len(seq) if args.max_frames is None else min(len(seq), args.max_frames)
         frames = [seq[i] for i in range(n)]
     for variant in args.variants:
@@ -56,6 +57,8 @@ def main() -> None:
         print(
             f"{json.dumps(variant)}: RPE {r['trans_median_mm']:.3f} mm {r['rot_median_deg']:.4f} "
             f"deg, ATE {a['trans_rmse_mm']:.2f} mm, {keyframes} keyframes, "
+            f"{result.frames_registered}/{result.frames_processed} registered, "
+            f"{len(result.final_maps)} final map(s), "
             f"{np.median(times) * 1e3:.0f} ms/frame",
             flush=True,
         )

@@ -10,7 +10,9 @@ from __future__ import annotations
 import concurrent.futures
 import logging
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import cv2
 import numpy as np
@@ -87,8 +89,15 @@ class FrontEnd:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
-    def process(self, frame: RGBDFrame) -> FrameMeasurements:
-        """The measurements of one frame; ``timing_ms`` holds per-stage wall times."""
+    def process(
+        self, frame: RGBDFrame, beside_sift: Callable[[], Any] | None = None
+    ) -> FrameMeasurements:
+        """The measurements of one frame; ``timing_ms`` holds per-stage wall times.
+
+        ``beside_sift``, if given, is called in this thread after the depth geometry while
+        SIFT still runs in its worker (work that needs no keypoints, such as the dense
+        stage's alignment, fills the wait); its return value is ``out.beside_sift``.
+        """
         t_start = time.perf_counter()
         rgb, depth = _checked_images(frame)
         cfg = self.config
@@ -104,6 +113,7 @@ class FrontEnd:
             future = self._pool.submit(self._timed_sift, rgb)
             try:
                 geometry = self._geometry(frame, rgb, depth)
+                extra = _timed(beside_sift)
             except BaseException:
                 concurrent.futures.wait([future])  # never leave SIFT running on a failure
                 raise
@@ -111,13 +121,17 @@ class FrontEnd:
         else:
             uv, descriptors, sift_ms = self._timed_sift(rgb)
             geometry = self._geometry(frame, rgb, depth)
+            extra = _timed(beside_sift)
         timing = {"sift": sift_ms, **geometry.timing_ms}
+        if beside_sift is not None:
+            timing["beside_sift"] = extra[1]
 
         t = time.perf_counter()
         out = self._assemble(frame, rgb, depth, uv, descriptors, geometry)
         timing["points"] = _ms(t)
         timing["total"] = _ms(t_start)
         out.timing_ms = timing
+        out.beside_sift = extra[0]
         return out
 
     # ------------------------------------------------------------------ stages
@@ -232,6 +246,13 @@ class FrontEnd:
             segment_clouds=geometry.clouds,
             frame=frame,
         )
+
+
+def _timed(fn: Callable[[], Any] | None) -> tuple[Any, float]:
+    if fn is None:
+        return None, 0.0
+    t = time.perf_counter()
+    return fn(), _ms(t)
 
 
 def _ms(t0: float) -> float:

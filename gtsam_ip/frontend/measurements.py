@@ -8,6 +8,7 @@ normal and ``d > 0`` (the normal faces the camera, api_notes).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -93,6 +94,8 @@ class FrameMeasurements:
     timing_ms: dict[str, float] = field(default_factory=dict)
     #: The frame the measurements came from (for TSDF models and debugging), or None.
     frame: RGBDFrame | None = None
+    #: What the caller's ``beside_sift`` work returned (``FrontEnd.process``), or None.
+    beside_sift: Any = None
 
     def segment_by_id(self, segment_id: int) -> Segment:
         for s in self.segments:

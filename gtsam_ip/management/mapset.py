@@ -25,9 +25,24 @@ from gtsam_ip.management.refine import FrameInliers
 from gtsam_ip.mapping.ids import LandmarkIds
 from gtsam_ip.mapping.object_map import ObjectMap
 from gtsam_ip.registration.config import RegistrationConfig
+from gtsam_ip.registration.dense import DenseImage
 from gtsam_ip.registration.matching import PointMatches, match_descriptors
 from gtsam_ip.registration.register import register_frame
 from gtsam_ip.registration.types import LandmarkView, RegistrationResult
+
+
+@dataclass
+class DenseReference:
+    """A map's latest frame for the next dense alignment."""
+
+    frame_index: int
+    image: DenseImage  # masked to the map's part of the frame
+    T_map_cam: np.ndarray  # noqa: N815
+    #: The camera's motion into this frame from the one before (T_prev_ref), the next
+    #: alignment's constant-velocity guess; None for the map's first frame.
+    step: np.ndarray | None = None
+    #: The fusion weight the frame's sparse pose had (1: the sparse pose alone).
+    sparse_weight: float = 1.0
 
 
 @dataclass
@@ -42,6 +57,14 @@ class MapTrack:
     children: list[str] = field(default_factory=list)
     #: frame index -> (timestamp_ns, inliers) of the non-keyframe frames registered to it.
     inliers: dict[int, tuple[int, FrameInliers]] = field(default_factory=dict)
+    #: The latest frame registered to the map, for the next dense refinement: its image
+    #: masked to the map's segments, its frame index and (fused) T_map_cam.
+    dense_ref: DenseReference | None = None
+    #: frame -> (reference frame, T_ref_cur by dense alignment, the sparse pose's sigma):
+    #: what the final fusion replays over the final sparse poses.
+    dense_links: dict[int, tuple[int, np.ndarray, float]] = field(default_factory=dict)
+    #: The fusion weight of the latest frame's sparse pose (1 before any).
+    sparse_weight: float = 1.0
 
     @property
     def id(self) -> str:

@@ -86,3 +86,32 @@ def refine_frames(
             m.record_frame(frame_index, ts, T)
             refined += 1
     return refined
+
+
+def replay_fusion(
+    m: ObjectMap,
+    links: dict[int, tuple[int, np.ndarray, float]],
+    sigma_dense_m: float,
+) -> int:
+    """Run the dense fusion again over the map's final poses; returns the frames changed.
+
+    ``links[frame] = (reference frame, T_ref_cur, sparse sigma)`` are the dense steps the
+    frame loop measured (:mod:`gtsam_ip.registration.dense`); the final sparse poses (the
+    optimised keyframes, the refined frames) take the place of the per-frame ones, so that
+    every frame's pose rests on the final landmarks and the dense chain between frames.
+    """
+    from gtsam_ip.registration.dense import fuse
+
+    traj = m.trajectory()
+    out: dict[int, np.ndarray] = {}
+    changed = 0
+    for i, ts, T in traj:  # noqa: N806 - in frame order
+        link = links.get(i)
+        if link is not None and link[0] in out:
+            ref, T_ref_cur, sigma = link  # noqa: N806
+            out[i] = fuse(out[ref] @ T_ref_cur, T, sigma, sigma_dense_m)
+            m.record_frame(i, ts, out[i])
+            changed += 1
+        else:
+            out[i] = T
+    return changed

@@ -146,7 +146,12 @@ def _undistorted(kf: Keyframe) -> tuple[np.ndarray, np.ndarray]:
     )
     rgb = cv2.remap(rgb, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
     depth = cv2.remap(
-        np.nan_to_num(depth, nan=0.0), map_x, map_y, cv2.INTER_NEAREST, cv2.BORDER_CONSTANT, 0.0
+        np.nan_to_num(depth, nan=0.0),
+        map_x,
+        map_y,
+        cv2.INTER_NEAREST,
+        borderMode=cv2.BORDER_CONSTANT,
+        borderValue=0.0,
     )
     return rgb, depth
 

@@ -373,6 +373,11 @@ class ObjectMap:
             out.append((r.frame_index, r.timestamp_ns, self._pose(r.keyframe) @ r.T_kf_cam))
         return out
 
+    def frame_pose(self, frame_index: int) -> np.ndarray | None:
+        """``T_map_cam`` of one recorded frame at the current estimate, or None."""
+        r = self._trajectory.get(int(frame_index))
+        return None if r is None else self._pose(r.keyframe) @ r.T_kf_cam
+
     @property
     def frames_registered(self) -> int:
         return len(self._trajectory)

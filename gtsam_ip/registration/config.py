@@ -168,6 +168,72 @@ class RegistrationConfig(ConfigSection):
         "point; 0.5 mm leaves room for real sensors' systematic depth distortion.",
     )
 
+    # --- dense refinement (dense.py)
+    dense_refine: bool = bounded(
+        True,
+        doc="Refine each frame's sparse pose by dense RGB-D odometry (open3d, photometric and "
+        "depth terms) against the previous frame registered to the same map, masked to the "
+        "map's segments, and fuse the chained pose with the sparse one by their "
+        "uncertainties (docs/design.md). On the real TUM piece it halves the frame-to-frame "
+        "error; on the simulator, where the sparse fit is tight, it changes little.",
+    )
+    dense_stride: int = bounded(
+        2,
+        choices=(1, 2, 4),
+        doc="Dense alignment on images averaged over stride x stride blocks (2: 320x240 for "
+        "a 640x480 camera).",
+    )
+    dense_levels: int = bounded(1, 1, 4, doc="Pyramid levels of the dense alignment.")
+    dense_iterations: int = bounded(
+        10, 1, 100, doc="Gauss-Newton iterations per pyramid level of the dense alignment."
+    )
+    dense_depth_outlier_m: float = bounded(
+        0.03,
+        0.001,
+        1.0,
+        doc="Dense alignment: pixels whose depths disagree by more than this (m) are outliers.",
+    )
+    dense_depth_max_m: float = bounded(
+        5.0, 0.1, 100.0, doc="Dense alignment: farther depth is not used (m)."
+    )
+    dense_depth_edge_m: float = bounded(
+        0.03,
+        0.0,
+        1.0,
+        doc="Dense alignment: a downscaled pixel whose block's depths span more than this (m) "
+        "sits on a depth edge and gets no depth.",
+    )
+    dense_min_pixels: int = bounded(
+        300, 1, 10_000_000, doc="Dense alignment needs this many pixels with depth in each image."
+    )
+    dense_max_correction_m: float = bounded(
+        0.05,
+        0.0,
+        10.0,
+        doc="A dense result farther than this (m) from the sparse relative motion is rejected "
+        "(a failed alignment) ...",
+    )
+    dense_max_correction_rad: float = bounded(
+        0.05, 0.0, 3.1416, doc="... or turned farther than this (rad)."
+    )
+    dense_skip_weight: float = bounded(
+        0.9,
+        0.0,
+        1.0,
+        doc="No dense step for a frame whose sparse pose gets at least this weight in the "
+        "fusion (a tight sparse fit: the dense step would hardly move it; on the simulator "
+        "this skips the stage and its cost).",
+    )
+    dense_sigma_m: float = bounded(
+        0.0003,
+        1e-7,
+        1.0,
+        doc="Position uncertainty (m) of one dense step, against which the sparse pose's "
+        "(inlier RMSE / sqrt(inliers)) weighs the fusion: w = s_d^2 / (s_d^2 + s_s^2) towards "
+        "the sparse pose. Measured: sparse s_s 0.06 mm on the simulator (w ~ 0.96), 1.4 mm on "
+        "real Kinect frames (w ~ 0.05).",
+    )
+
 
 #: The defaults, shared as the default argument of the entry points (the section is frozen).
 DEFAULT_CONFIG = RegistrationConfig()

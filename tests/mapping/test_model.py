@@ -129,3 +129,27 @@ def test_tsdf_mesh_integrates_masked_keyframes():
     # Without kept images there is nothing to integrate.
     plain, _, _ = two_keyframe_map()
     assert plain.tsdf_mesh()[0].shape == (0, 3)
+
+
+def test_tsdf_mesh_undoes_lens_distortion():
+    """A tilted wall seen through a distorting lens (freiburg1's coefficients): the mesh lies
+    on the wall once the images are remapped to the pinhole."""
+    from gtsam_ip.frontend.features import pixel_rays
+
+    lens = K.with_distortion((0.2624, -0.9531, -0.0054, 0.0026, 1.1633))
+    rays = pixel_rays(lens).astype(float)
+    n, d = np.array([np.sin(0.5), 0.0, np.cos(0.5)]), -1.0  # n . x + d = 0, 1 m away
+    depth = (-d / (rays[..., 0] * n[0] + n[2])).astype(np.float32)  # z of each pixel's ray
+    scene = SyntheticScene(22, num_points=100)
+    meas, _ = scene.measure(np.eye(4), 0, noise=False)
+    meas.intrinsics = lens
+    rng = np.random.default_rng(1)
+    rgb = rng.integers(0, 256, (K.height, K.width, 3)).astype(np.uint8)
+    meas.frame = RGBDFrame(rgb, depth, lens, meas.timestamp_ns, 0)
+    meas.segment_labels[:] = 1
+    m = ObjectMap("m0", MapConfig(keep_keyframe_images=True, tsdf_voxel_m=0.01, tsdf_trunc_m=0.03))
+    m.initialize(meas, segment_ids=[1])
+    vertices, _, _ = m.tsdf_mesh()
+    assert len(vertices) > 1000
+    off = np.abs(vertices @ n + d)
+    assert np.percentile(off, 95) < 0.006, np.percentile(off, 95)

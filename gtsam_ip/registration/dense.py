@@ -1,0 +1,220 @@
+"""Dense refinement of a sparse pose: RGB-D odometry against the previous frame, fused.
+
+The sparse registration (SIFT landmarks, point-plane RANSAC) anchors every frame to its map,
+but on real sensors its per-frame pose is noisy (motion blur, depth noise growing with
+distance, single-view landmarks): 8.7 mm between consecutive frames on the shared TUM piece,
+where dense RGB-D odometry has 5.6 mm. Dense odometry aligns every pixel, so its relative
+motions are precise, but chained frame to frame it drifts. This stage takes both:
+
+1. the frame and the previous frame registered to the same map, downscaled and undistorted
+   (:func:`dense_image`), masked to the map's segments (the other maps' objects move
+   differently), are aligned by open3d's tensor RGB-D odometry (photometric and depth terms,
+   ``rgbd_odometry_multi_scale``), starting from the sparse relative motion;
+2. the pose chained from the previous frame's fused pose is blended with the sparse pose,
+   weighted by their uncertainties: ``w = s_d^2 / (s_d^2 + s_s^2)`` towards the sparse pose,
+   with ``s_s = inlier RMSE / sqrt(inliers)`` of the sparse registration and ``s_d`` the
+   dense step's (``RegistrationConfig.dense_sigma_m``). Where the sparse fit is tight (the
+   simulator: 500 inliers, 1.2 mm RMSE) it dominates; where it is loose (real Kinect frames:
+   120 inliers, 14 mm) the dense chain does, pulled back to the map a little every frame.
+
+Everything here is plain arrays and open3d calls; the pipeline keeps the references.
+"""
+
+from __future__ import annotations
+
+import functools
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial.transform import Rotation, Slerp
+
+from gtsam_ip.geometry import inv_T
+from gtsam_ip.registration.config import RegistrationConfig
+from gtsam_ip.types import Intrinsics, RGBDFrame
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class DenseImage:
+    """A frame prepared for dense alignment: undistorted, downscaled by ``stride``."""
+
+    rgb: np.ndarray  # (h, w, 3) float32 in [0, 1]
+    depth: np.ndarray  # (h, w) float32 metres, 0 where invalid
+    K: np.ndarray  # noqa: N815 - (3, 3) intrinsics of the downscaled image
+    stride: int
+
+    def masked(self, mask: np.ndarray | None) -> DenseImage:
+        """The image with depth kept only where ``mask`` (h, w) is set."""
+        if mask is None:
+            return self
+        depth = np.where(mask, self.depth, 0.0).astype(np.float32)
+        return DenseImage(self.rgb, depth, self.K, self.stride)
+
+
+@functools.lru_cache(maxsize=8)
+def _undistort_maps(intrinsics: Intrinsics, stride: int):
+    """Remap tables undistorting the images of ``intrinsics`` downscaled by ``stride`` (the
+    lens model is in normalised coordinates: the downscaled camera keeps its coefficients)."""
+    import cv2
+
+    K = _downscaled_K(intrinsics, stride)  # noqa: N806
+    w, h = intrinsics.width // stride, intrinsics.height // stride
+    return cv2.initUndistortRectifyMap(K, intrinsics.dist_coeffs(), None, K, (w, h), cv2.CV_32FC1)
+
+
+def _downscaled_K(k: Intrinsics, stride: int) -> np.ndarray:  # noqa: N802
+    """Intrinsics of the image averaged over stride x stride blocks (block centres)."""
+    s = 1.0 / stride
+    return np.array(
+        [
+            [k.fx * s, 0.0, (k.cx + 0.5) * s - 0.5],
+            [0.0, k.fy * s, (k.cy + 0.5) * s - 0.5],
+            [0.0, 0.0, 1.0],
+        ]
+    )
+
+
+def dense_image(frame: RGBDFrame, stride: int, depth_edge_m: float) -> DenseImage:
+    """The frame averaged over ``stride`` x ``stride`` blocks (colour by area, depth by the
+    mean of the block's valid depths, dropped where they span more than ``depth_edge_m``: a
+    depth edge, where no depth in between is invented), then undistorted when its camera
+    distorts (colour bilinear, depth nearest)."""
+    import cv2
+
+    k = frame.intrinsics
+    rgb = np.ascontiguousarray(frame.rgb)
+    depth = np.asarray(frame.depth, dtype=np.float32)
+    h, w = (k.height // stride) * stride, (k.width // stride) * stride
+    if stride == 1:
+        small_depth = np.nan_to_num(depth, nan=0.0)
+        small_rgb = rgb
+    else:
+        # The stride^2 sub-images of the blocks: element-wise reductions are fast, a
+        # reshaped nan-reduction over strided axes is not.
+        subs = [depth[i:h:stride, j:w:stride] for i in range(stride) for j in range(stride)]
+        total = np.zeros_like(subs[0])
+        count = np.zeros(subs[0].shape, np.float32)
+        high = np.full_like(subs[0], -np.inf)
+        low = np.full_like(subs[0], np.inf)
+        for sub in subs:
+            ok = np.isfinite(sub)
+            total += np.where(ok, sub, 0.0)
+            count += ok
+            high = np.fmax(high, sub)
+            low = np.fmin(low, sub)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mean = total / count
+        small_depth = np.where((count > 0) & (high - low <= depth_edge_m), mean, 0.0)
+        small_rgb = cv2.resize(
+            rgb[:h, :w], (w // stride, h // stride), interpolation=cv2.INTER_AREA
+        )
+    if k.distortion is not None:
+        mx, my = _undistort_maps(k, stride)
+        small_rgb = cv2.remap(small_rgb, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+        small_depth = cv2.remap(
+            small_depth.astype(np.float32),
+            mx,
+            my,
+            cv2.INTER_NEAREST,
+            borderMode=cv2.BORDER_CONSTANT,
+            borderValue=0.0,
+        )
+    return DenseImage(
+        small_rgb.astype(np.float32) / 255.0,
+        small_depth.astype(np.float32),
+        _downscaled_K(k, stride),
+        stride,
+    )
+
+
+def align(
+    ref: DenseImage,
+    cur: DenseImage,
+    T_cur_ref_init: np.ndarray,  # noqa: N803
+    config: RegistrationConfig,
+) -> np.ndarray | None:
+    """``T_cur_ref`` (points of the reference frame into the current frame) by open3d's
+    tensor RGB-D odometry from ``T_cur_ref_init``; None when it fails or moves implausibly
+    far from the initial guess (more than ``dense_max_correction_m`` / ``_rad``)."""
+    import open3d as o3d
+
+    odo = o3d.t.pipelines.odometry
+    valid_ref = int(np.count_nonzero(ref.depth))
+    if valid_ref < config.dense_min_pixels or np.count_nonzero(cur.depth) < config.dense_min_pixels:
+        return None
+
+    def rgbd(img: DenseImage):
+        return o3d.t.geometry.RGBDImage(
+            o3d.t.geometry.Image(o3d.core.Tensor(np.ascontiguousarray(img.rgb))),
+            o3d.t.geometry.Image(o3d.core.Tensor(np.ascontiguousarray(img.depth[..., None]))),
+        )
+
+    criteria = [
+        odo.OdometryConvergenceCriteria(config.dense_iterations) for _ in range(config.dense_levels)
+    ]
+    params = odo.OdometryLossParams(
+        depth_outlier_trunc=config.dense_depth_outlier_m,
+        depth_huber_delta=min(config.dense_depth_outlier_m * 0.7, 0.05),
+        intensity_huber_delta=0.1,
+    )
+    try:
+        result = odo.rgbd_odometry_multi_scale(
+            rgbd(ref),
+            rgbd(cur),
+            o3d.core.Tensor(ref.K),
+            o3d.core.Tensor(np.asarray(T_cur_ref_init, dtype=np.float64)),
+            1.0,
+            config.dense_depth_max_m,
+            criteria,
+            odo.Method.Hybrid,
+            params,
+        )
+    except RuntimeError as exc:  # e.g. too few correspondences at a level
+        log.debug("dense alignment failed: %s", exc)
+        return None
+    T = result.transformation.numpy().astype(np.float64)  # noqa: N806
+    if not np.isfinite(T).all():
+        return None
+    D = inv_T(np.asarray(T_cur_ref_init, dtype=float)) @ T  # noqa: N806
+    angle = float(np.linalg.norm(Rotation.from_matrix(D[:3, :3]).as_rotvec()))
+    if np.linalg.norm(D[:3, 3]) > config.dense_max_correction_m or (
+        angle > config.dense_max_correction_rad
+    ):
+        return None
+    return T
+
+
+def sparse_sigma_m(inlier_rmse_m: float | None, num_inliers: int) -> float:
+    """The sparse pose's position uncertainty at the scene: RMSE / sqrt(inliers)."""
+    if inlier_rmse_m is None or num_inliers <= 0 or not np.isfinite(inlier_rmse_m):
+        return float("inf")
+    return float(inlier_rmse_m) / float(np.sqrt(num_inliers))
+
+
+def fusion_weight(sigma_sparse_m: float, sigma_dense_m: float) -> float:
+    """The sparse pose's weight in the fusion, ``w = s_d^2 / (s_d^2 + s_s^2)``."""
+    if not np.isfinite(sigma_sparse_m):
+        return 0.0
+    return float(sigma_dense_m**2 / (sigma_dense_m**2 + sigma_sparse_m**2 + 1e-30))
+
+
+def fuse(
+    T_chain: np.ndarray,  # noqa: N803
+    T_sparse: np.ndarray,  # noqa: N803
+    sigma_sparse_m: float,
+    sigma_dense_m: float,
+) -> np.ndarray:
+    """The chained dense pose moved towards the sparse one by :func:`fusion_weight`
+    (translation linearly, rotation along the geodesic)."""
+    w = fusion_weight(sigma_sparse_m, sigma_dense_m)
+    if w >= 1.0:
+        return np.array(T_sparse, dtype=float)
+    R = Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([T_chain[:3, :3], T_sparse[:3, :3]])))(
+        [w]
+    ).as_matrix()[0]
+    T = np.eye(4)  # noqa: N806
+    T[:3, :3] = R
+    T[:3, 3] = (1.0 - w) * T_chain[:3, 3] + w * T_sparse[:3, 3]
+    return T

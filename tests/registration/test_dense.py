@@ -1,0 +1,102 @@
+"""The dense refinement stage: downscaled images, the alignment on rendered frames with known
+motion, the fusion weights, and its effect on the real TUM piece (when ../shared is there)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gtsam_ip.eval.trajectory import relative_pose_error
+from gtsam_ip.geometry import inv_T, make_T, pose_delta
+from gtsam_ip.io import open_sequence
+from gtsam_ip.io.cameras import camera_intrinsics
+from gtsam_ip.io.source import ReadOptions
+from gtsam_ip.paths import REPO_ROOT, SEQUENCES_DIR
+from gtsam_ip.pipeline import PipelineConfig, run_sequence
+from gtsam_ip.registration.config import RegistrationConfig
+from gtsam_ip.registration.dense import align, dense_image, fuse, fusion_weight, sparse_sigma_m
+from gtsam_ip.types import Intrinsics, RGBDFrame
+
+SHARED_PIECE = REPO_ROOT / ".." / "shared" / "data" / "tum_fr1_rpy_240"
+CFG = RegistrationConfig()
+
+
+@pytest.fixture(scope="module")
+def rendered():
+    with open_sequence(SEQUENCES_DIR / "moving_camera.mcap") as seq:
+        return [seq[i] for i in range(4)]
+
+
+def test_the_dense_image_averages_blocks_and_drops_depth_edges():
+    k = Intrinsics(100.0, 100.0, 3.5, 3.5, 8, 8)
+    depth = np.full((8, 8), 1.0, np.float32)
+    depth[:2, :2] = [[1.0, 1.2], [1.0, np.nan]]  # a depth edge in the first block
+    depth[2:4, 0:2] = [[2.0, 2.01], [np.nan, 2.02]]  # a valid block with a hole
+    rgb = np.zeros((8, 8, 3), np.uint8)
+    rgb[:, :4] = 255
+    img = dense_image(RGBDFrame(rgb, depth, k, 0, 0), 2, 0.03)
+    assert img.depth.shape == (4, 4) and img.rgb.shape == (4, 4, 3)
+    assert img.depth[0, 0] == 0.0  # 1.0 .. 1.2 spans 20 cm: no depth invented
+    assert img.depth[1, 0] == pytest.approx(2.01, abs=1e-6)  # the mean of the valid ones
+    assert img.depth[3, 3] == 1.0
+    np.testing.assert_allclose(img.rgb[:, :2], 1.0)
+    np.testing.assert_allclose(img.rgb[:, 2:], 0.0)
+    # Block centres: the downscaled principal point of a centred 8x8 camera is centred.
+    np.testing.assert_allclose(img.K, [[50.0, 0, 1.5], [0, 50.0, 1.5], [0, 0, 1]])
+
+
+def test_alignment_recovers_a_rendered_motion_from_a_perturbed_guess(rendered):
+    a, b = rendered[0], rendered[2]
+    T_true = inv_T(b.ground_truth.T_world_cam) @ a.ground_truth.T_world_cam  # noqa: N806
+    guess = T_true @ make_T(t=[0.006, -0.004, 0.005])
+    ia, ib = dense_image(a, CFG.dense_stride, 0.03), dense_image(b, CFG.dense_stride, 0.03)
+    T = align(ia, ib, guess, CFG)  # noqa: N806
+    assert T is not None
+    t_err, r_err = pose_delta(T_true, T)
+    assert t_err < 0.002 and np.degrees(r_err) < 0.1, (t_err, np.degrees(r_err))
+    assert t_err < 0.3 * pose_delta(T_true, guess)[0]
+    # An empty reference cannot be aligned; a result far from the guess is refused.
+    assert align(ia.masked(np.zeros(ia.depth.shape, bool)), ib, guess, CFG) is None
+    far = T_true @ make_T(t=[0.2, 0, 0])
+    T_far = align(ia, ib, far, CFG)  # noqa: N806
+    assert T_far is None or pose_delta(far, T_far)[0] <= CFG.dense_max_correction_m
+
+
+def test_fusion_weights_follow_the_uncertainties():
+    A, B = np.eye(4), make_T(t=[0.01, 0.0, 0.0])  # noqa: N806
+    assert fusion_weight(0.0003, 0.0003) == pytest.approx(0.5)
+    assert fusion_weight(float("inf"), 0.0003) == 0.0
+    np.testing.assert_allclose(fuse(A, B, 0.0003, 0.0003)[:3, 3], [0.005, 0, 0])
+    np.testing.assert_allclose(fuse(A, B, float("inf"), 0.0003), A)  # no sparse estimate
+    np.testing.assert_allclose(fuse(A, B, 1e-9, 0.0003), B, atol=1e-8)  # a tight sparse fit
+    assert sparse_sigma_m(0.004, 100) == pytest.approx(0.0004)
+    assert sparse_sigma_m(None, 100) == float("inf") and sparse_sigma_m(0.01, 0) == float("inf")
+
+
+def test_the_simulator_keeps_its_sparse_poses(rendered):
+    """Where the sparse fit is tight the stage skips itself: the same poses as without it."""
+    with_dense = run_sequence(rendered)
+    without = run_sequence(
+        rendered, PipelineConfig(registration=RegistrationConfig(dense_refine=False))
+    )
+    a = {i: T for i, _, T in with_dense.final_maps[0].trajectory()}
+    b = {i: T for i, _, T in without.final_maps[0].trajectory()}
+    for i in a:
+        np.testing.assert_allclose(a[i], b[i], atol=1e-12)
+
+
+@pytest.mark.skipif(not SHARED_PIECE.is_dir(), reason="../shared/data/tum_fr1_rpy_240 is absent")
+def test_on_real_kinect_frames_the_dense_stage_halves_the_frame_to_frame_error():
+    options = ReadOptions(intrinsics=camera_intrinsics("tum-fr1"))
+    with open_sequence(SHARED_PIECE, options=options) as seq:
+        frames = [seq[i] for i in range(16)]
+    gt = {f.index: f.ground_truth.T_world_cam for f in frames}
+    errors = {}
+    for dense in (True, False):
+        cfg = PipelineConfig(registration=RegistrationConfig(dense_refine=dense))
+        result = run_sequence(frames, cfg)
+        assert result.summary()["map_tree"]["splits"] == 0  # a static scene
+        est = {i: T for i, _, T in result.final_maps[0].trajectory()}
+        errors[dense] = relative_pose_error(est, gt).summary()["trans_median_mm"]
+    assert errors[True] < 0.75 * errors[False], errors
+    assert errors[True] < 6.0, errors  # open3d's hybrid odometry: 5.6 mm on the whole piece
