@@ -3,15 +3,20 @@
 Known errors (:class:`gtsam_ip.errors.GtsamIpError`: bad input) become one line on stderr
 and exit code 1; bad command-line arguments (argparse's own errors and
 :class:`gtsam_ip.cli.common.UsageError`) exit 2 after the usage line, argparse's
-convention; there is never a traceback for bad input.
+convention; there is never a traceback for bad input. Ctrl-C (SIGINT) and SIGTERM stop a
+command with one line on stderr and exit 130 / 143; the output being written is removed and an
+existing one kept (gtsam_ip.io.atomic).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
 import os
+import signal
 import sys
+import threading
 
 # Subcommand name -> the module defining it; modules are imported only when used so that
 # ``gtsam-ip --help`` stays fast and numpy is not loaded before OPENBLAS is set.
@@ -32,7 +37,32 @@ TUM RGB-D folders and Open3D/Redwood folders; the format is detected from the pa
 Run 'gtsam-ip COMMAND --help' for the options and outputs of each command.
 
 Exit codes: 0 done; 1 bad input (a sequence, file or configuration that cannot be
-used: one line on stderr names it); 2 bad command-line arguments."""
+used: one line on stderr names it); 2 bad command-line arguments; 130 interrupted (Ctrl-C),
+143 terminated (SIGTERM): the output being written is removed, an existing one kept."""
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised by the handler :func:`main` installs: handled like Ctrl-C (``finally``
+    clauses run, the output being written is cleaned up), exit code 143 (128 + SIGTERM)."""
+
+    exit_code = 143
+
+
+def _raise_terminated(signum, frame):
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)  # a second SIGTERM must not stop the cleanup
+    raise Terminated()
+
+
+@contextlib.contextmanager
+def _sigterm_as_interrupt():
+    if threading.current_thread() is not threading.main_thread():
+        yield  # signal handlers can only be set in the main thread
+        return
+    previous = signal.signal(signal.SIGTERM, _raise_terminated)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, signal.SIG_DFL if previous is None else previous)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -83,16 +113,19 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 2
     try:
-        return int(args.func(args) or 0)
+        with _sigterm_as_interrupt():
+            return int(args.func(args) or 0)
     except UsageError as exc:
         args.usage_error(str(exc))  # prints the usage and exits 2, as argparse does
         raise  # not reached
     except GtsamIpError as exc:
         print(f"gtsam-ip {args.command}: error: {exc}", file=sys.stderr)
         return 1
-    except KeyboardInterrupt:
-        print(f"gtsam-ip {args.command}: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:
+        terminated = isinstance(exc, Terminated)
+        what = "terminated (SIGTERM)" if terminated else "interrupted"
+        print(f"gtsam-ip {args.command}: {what}", file=sys.stderr)
+        return Terminated.exit_code if terminated else 130
     except BrokenPipeError:  # e.g. `gtsam-ip info ... | head`: the reader left early
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
