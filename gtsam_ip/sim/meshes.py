@@ -6,6 +6,11 @@ region of one texture, sized at ``px_per_m`` texture pixels per metre of surface
 textures keep their physical scale and no two faces share texels. pybullet's own GEOM_BOX
 texturing maps a mirrored quarter of the image per face (api_notes), hence these meshes.
 
+The room around the table (floor, walls, ceiling, furniture) is a list of :class:`StaticPart`:
+textured rectangles facing into the room over collision boxes behind them. Walls of the same
+texture share one image, a strip running round the room, so that it continues round the
+corners and no wall repeats another.
+
 Mesh files (Wavefront OBJ, optionally from pybullet_data) are scaled and re-centred on the
 centre of their bounding box. Every mesh here is in its object frame, which is also the
 pybullet base frame of the body (its inertial frame sits at the origin), so
@@ -25,7 +30,7 @@ import numpy as np
 from gtsam_ip.errors import SceneError
 
 if TYPE_CHECKING:
-    from gtsam_ip.sim.scene import ObjectSpec
+    from gtsam_ip.sim.scene import ObjectSpec, RoomSpec, TextureSpec
 
 #: Tessellation of curved primitives: the cylinder's facets deviate r * 1.2e-3 from the
 #: true surface, the sphere's r * 4.8e-3 (0.2 mm at 4 cm).
@@ -303,6 +308,141 @@ def table_mesh(size_x: float, size_y: float, height: float) -> TexturedMesh:
     return TexturedMesh(
         np.vstack(verts), np.array(tris, np.int64), np.vstack(uvs), np.vstack(norms)
     )
+
+
+# ------------------------------------------------------------------------------- the room
+
+#: Thickness (m) of the collision boxes behind the room's visible faces: the floor slab, the
+#: walls and the ceiling.
+ROOM_SHELL_THICKNESS = 0.1
+
+
+@dataclass
+class StaticPart:
+    """A static body of the room, posed at ``T_world_part``: its visual mesh and collision
+    boxes (``(centre, half_extents)``, axis-aligned in the part's frame) and its texture:
+    ``texture`` drawn as an image of ``texture_size`` (width, height) at ``px_per_m``, of which
+    the part shows the columns ``columns`` (walls of one texture share an image), or all of it."""
+
+    name: str
+    visual: TexturedMesh
+    boxes: list[tuple[tuple[float, float, float], tuple[float, float, float]]]
+    T_world_part: np.ndarray
+    texture: TextureSpec
+    texture_size: tuple[int, int]
+    px_per_m: float
+    columns: tuple[int, int] | None = None
+
+
+def rectangle_mesh(origin, u, v) -> TexturedMesh:
+    """The rectangle ``origin + a u + b v`` (a, b in [0, 1]) with UVs (a, b): its texture's
+    left edge along ``v`` at ``origin``, its top row at ``origin + v``; it faces ``u x v``
+    (the texture reads unmirrored from there)."""
+    o, u, v = (np.asarray(x, dtype=float) for x in (origin, u, v))
+    n = np.cross(u, v)
+    n /= np.linalg.norm(n)
+    a = np.array([0.0, 1.0, 1.0, 0.0])
+    b = np.array([0.0, 0.0, 1.0, 1.0])
+    return TexturedMesh(
+        o + np.outer(a, u) + np.outer(b, v),
+        np.array([[0, 1, 2], [0, 2, 3]], np.int64),
+        np.column_stack([a, b]),
+        np.tile(n, (4, 1)),
+    )
+
+
+def room_parts(room: RoomSpec, table_height: float, px_per_m: float) -> list[StaticPart]:
+    """The room's static bodies in creation order: floor, the walls (south, west, north,
+    east: -y, -x, +y, +x), the ceiling when it has one, then the furniture.
+
+    Room frame: the floor's centre (``room.center`` at z = -table_height), axes along the
+    table's. The floor, wall and ceiling textures are drawn at ``px_per_m``, lowered so that
+    no image side exceeds :data:`MAX_ATLAS_PX`; each wall's texture width is rounded to
+    :data:`TEXTURE_SIDE_MULTIPLE`. Furniture boxes are atlased like objects' boxes.
+    """
+    sx, sy = room.size
+    h = room.height
+    t = ROOM_SHELL_THICKNESS
+    density = min(px_per_m, MAX_ATLAS_PX / max(sx, sy, h))
+    T_room = np.eye(4)
+    T_room[:3, 3] = [room.center[0], room.center[1], -table_height]
+    x0, x1, y0, y1 = -sx / 2, sx / 2, -sy / 2, sy / 2
+    floor_px = (texture_side(sx * density), texture_side(sy * density))
+    parts = [
+        StaticPart(
+            "floor",
+            rectangle_mesh((x0, y0, 0.0), (sx, 0, 0), (0, sy, 0)),
+            [((0.0, 0.0, -t / 2), (sx / 2 + t, sy / 2 + t, t / 2))],
+            T_room,
+            room.floor_texture,
+            floor_px,
+            density,
+        )
+    ]
+    # Walls seen from inside, the strip running clockwise seen from above (so that it reads
+    # left to right from inside): (name, start corner, direction, length, collision box).
+    walls = (  # in the order of scene.WALL_SIDES
+        ("south", (x1, y0), (-1.0, 0.0), sx, ((0, y0 - t / 2), (sx / 2 + t, t / 2))),
+        ("west", (x0, y0), (0.0, 1.0), sy, ((x0 - t / 2, 0), (t / 2, sy / 2 + t))),
+        ("north", (x0, y1), (1.0, 0.0), sx, ((0, y1 + t / 2), (sx / 2 + t, t / 2))),
+        ("east", (x1, y1), (0.0, -1.0), sy, ((x1 + t / 2, 0), (t / 2, sy / 2 + t))),
+    )
+    # Walls of the same texture share a strip of their widths, side by side in this order.
+    widths = [texture_side(length * density) for *_, length, _ in walls]
+    specs = [room.texture_of_wall(side) for side, *_ in walls]
+    strip_width = {spec: 0 for spec in specs}
+    columns = []
+    for spec, w in zip(specs, widths, strict=True):
+        columns.append((strip_width[spec], strip_width[spec] + w))
+        strip_width[spec] += w
+    strip_height = texture_side(h * density)
+    for (side, (cx, cy), (dx, dy), length, (centre, half)), spec, cols in zip(
+        walls, specs, columns, strict=True
+    ):
+        parts.append(
+            StaticPart(
+                f"wall_{side}",
+                rectangle_mesh((cx, cy, 0.0), (dx * length, dy * length, 0.0), (0, 0, h)),
+                [((centre[0], centre[1], h / 2), (half[0], half[1], h / 2))],
+                T_room,
+                spec,
+                (strip_width[spec], strip_height),
+                density,
+                cols,
+            )
+        )
+    if room.ceiling_texture is not None:
+        parts.append(
+            StaticPart(
+                "ceiling",
+                rectangle_mesh((x0, y1, h), (sx, 0, 0), (0, -sy, 0)),  # seen from below
+                [((0.0, 0.0, h + t / 2), (sx / 2 + t, sy / 2 + t, t / 2))],
+                T_room,
+                room.ceiling_texture,
+                floor_px,
+                density,
+            )
+        )
+    for item in room.furniture:
+        mesh = box_mesh(item.size, px_per_m)
+        T = np.eye(4)
+        c, s = math.cos(item.yaw), math.sin(item.yaw)
+        T[:3, :3] = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
+        T[:3, 3] = [item.x, item.y, -table_height + item.size[2] / 2]
+        half = tuple(float(v) / 2 for v in item.size)
+        assert mesh.atlas_size is not None
+        parts.append(
+            StaticPart(
+                f"furniture_{item.name}",
+                mesh,
+                [((0.0, 0.0, 0.0), half)],
+                T,
+                item.texture,
+                mesh.atlas_size,
+                px_per_m,
+            )
+        )
+    return parts
 
 
 # ------------------------------------------------------------------------------- OBJ files

@@ -1,8 +1,9 @@
 """Scene files: the schema of a simulated tabletop scene, strict YAML loading and validation.
 
 A scene (``datasets/scenes/*.yaml``, reference: ``docs/scenes.md``) describes a table, the
-objects on it, where the camera is (the Fetch robot's base pose and head joints, an explicit
-camera pose, or a camera trajectory) and the script (pushes). Frames:
+objects on it, optionally the room around it (floor, walls, ceiling and static furniture),
+where the camera is (the Fetch robot's base pose and head joints, an explicit camera pose, or
+a camera trajectory) and the script (pushes). Frames:
 
 - the world frame IS the table frame: origin at the centre of the table top, z up, x along
   the table's first size, y along its second. Object and push coordinates, camera positions and
@@ -38,6 +39,9 @@ OBJECT_KINDS = ("box", "cylinder", "sphere", "mesh")
 TEXTURE_TYPES = ("procedural", "image", "mesh", "none")
 #: What pushes the objects: the floating finger (default) or the Fetch's arm.
 PUSHERS = ("finger", "arm")
+#: The room's walls, in the order its texture strip runs round them (clockwise seen from
+#: above): at its -y, -x, +y and +x sides.
+WALL_SIDES = ("south", "west", "north", "east")
 
 #: Joint names of the head chain, in the order of :attr:`RobotSpec.joint_positions`.
 ROBOT_JOINT_NAMES = ("torso_lift_joint", "head_pan_joint", "head_tilt_joint")
@@ -51,6 +55,14 @@ _MAX_TABLE_SIZE = 10.0
 _MAX_OBJECT_SIZE = 1.0
 _MAX_MASS = 100.0
 _MAX_FRICTION = 10.0
+_MAX_ROOM_SIZE = 30.0
+_MAX_ROOM_HEIGHT = 10.0
+#: The room's top (walls, ceiling) must clear every object's top by this much (the finger
+#: travels above the objects).
+_ROOM_CLEARANCE = 0.1
+#: Furniture may touch the table, the walls and other furniture; it may not penetrate them
+#: deeper than this (the objects' default overlap tolerance).
+_ROOM_OVERLAP_TOLERANCE = 0.001
 
 _OPTICAL_RPY = (-math.pi / 2, 0.0, -math.pi / 2)  # camera body (x fwd, z up) -> optical
 
@@ -112,6 +124,104 @@ class TableSpec:
             "friction": self.friction,
             "texture": self.texture.to_dict(),
         }
+
+
+@dataclass(frozen=True)
+class FurnitureSpec:
+    """A static box standing on the floor (a cabinet, a shelf): ``size`` (x, y, z in its own
+    frame), its centre above the floor point (``x``, ``y``) of the table frame, turned
+    ``yaw_deg`` about z. Not an object: no ground truth, background in the instance mask."""
+
+    name: str
+    size: tuple[float, float, float]
+    x: float
+    y: float
+    texture: TextureSpec
+    yaw_deg: float = 0.0
+
+    def corners_xy(self) -> np.ndarray:
+        """The footprint's four corners (x, y) in the table frame, counter-clockwise."""
+        return _rectangle_corners((self.x, self.y), (self.size[0] / 2, self.size[1] / 2), self.yaw)
+
+    @property
+    def yaw(self) -> float:
+        return math.radians(self.yaw_deg)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "name": self.name,
+            "size": list(self.size),
+            "pose": {"x": self.x, "y": self.y, "yaw_deg": self.yaw_deg},
+            "texture": self.texture.to_dict(),
+        }
+
+
+@dataclass(frozen=True)
+class RoomSpec:
+    """The room the table stands in: a floor of ``size`` (x, y, inner extent in metres)
+    centred at ``center`` (x, y in the table frame, the room's axes along the table's) at the
+    table's foot (z = -table.height), four walls ``height`` high around it, optionally a
+    ceiling on top (when ``ceiling_texture`` is given) and static ``furniture``. Every part is
+    a static body, background (-1) in the instance mask; none is an object.
+
+    The walls show ``wall_texture`` except those named in ``wall_textures`` (side, texture
+    pairs, sides from :data:`WALL_SIDES`)."""
+
+    size: tuple[float, float]
+    height: float
+    floor_texture: TextureSpec
+    wall_texture: TextureSpec
+    ceiling_texture: TextureSpec | None = None
+    center: tuple[float, float] = (0.0, 0.0)
+    furniture: tuple[FurnitureSpec, ...] = ()
+    wall_textures: tuple[tuple[str, TextureSpec], ...] = ()
+
+    def texture_of_wall(self, side: str) -> TextureSpec:
+        """The texture of the wall at ``side`` (one of :data:`WALL_SIDES`)."""
+        return dict(self.wall_textures).get(side, self.wall_texture)
+
+    @property
+    def bounds_xy(self) -> tuple[np.ndarray, np.ndarray]:
+        """The inner extent's lower and upper corners (x, y) in the table frame."""
+        c, half = np.asarray(self.center, float), np.asarray(self.size, float) / 2
+        return c - half, c + half
+
+    def to_dict(self) -> dict[str, Any]:
+        d: dict[str, Any] = {
+            "size": list(self.size),
+            "height": self.height,
+            "center": list(self.center),
+            "floor_texture": self.floor_texture.to_dict(),
+            "wall_texture": self.wall_texture.to_dict(),
+        }
+        if self.wall_textures:
+            d["wall_textures"] = {side: t.to_dict() for side, t in self.wall_textures}
+        if self.ceiling_texture is not None:
+            d["ceiling_texture"] = self.ceiling_texture.to_dict()
+        d["furniture"] = [f.to_dict() for f in self.furniture]
+        return d
+
+
+def _rectangle_corners(
+    centre: tuple[float, float], half: tuple[float, float], yaw: float
+) -> np.ndarray:
+    c, s = math.cos(yaw), math.sin(yaw)
+    local = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], float) * np.asarray(half, float)
+    return local @ np.array([[c, s], [-s, c]]) + np.asarray(centre, float)
+
+
+def _rectangle_penetration(a: np.ndarray, b: np.ndarray) -> float:
+    """How deep two convex footprints (corner lists, e.g. rectangles) overlap: the smallest
+    overlap of their projections over the edge normals of both (separating axes); zero or
+    negative when they are apart."""
+    depth = math.inf
+    for poly in (a, b):
+        edges = np.roll(poly, -1, axis=0) - poly
+        for ex, ey in edges:
+            n = np.array([-ey, ex]) / max(math.hypot(ex, ey), 1e-12)
+            pa, pb = a @ n, b @ n
+            depth = min(depth, min(pa.max(), pb.max()) - max(pa.min(), pb.min()))
+    return float(depth)
 
 
 @dataclass(frozen=True)
@@ -378,6 +488,7 @@ class Scene:
     source: Path | None = field(default=None, compare=False)
     pusher: str = "finger"
     push_seed: int = 0
+    room: RoomSpec | None = None
 
     @property
     def intrinsics(self) -> Intrinsics:
@@ -420,6 +531,8 @@ class Scene:
             "table": self.table.to_dict(),
             "objects": [o.to_dict() for o in self.objects],
         }
+        if self.room is not None:
+            d["room"] = self.room.to_dict()
         if self.robot is not None:
             d["robot"] = self.robot.to_dict()
         if self.camera is not None:
@@ -640,6 +753,71 @@ def _parse_table(f: _Fields) -> TableSpec:
     return table
 
 
+def _parse_furniture(f: _Fields, room_size: tuple[float, float], height: float) -> FurnitureSpec:
+    name = f.get("name", _string)
+    if not name.strip():
+        raise f.error("name", "must not be empty")
+    f.where = f"{f.where} ({name})"
+    longest = max(room_size)
+    size = f.get("size", _vector(3, _number(0.0, _MAX_ROOM_SIZE, lo_open=True)))
+    if max(size[:2]) > longest or size[2] > height:
+        raise f.error(
+            "size",
+            f"{list(size)} is larger than the room ({longest} m across, {height} m high)",
+        )
+    pose = f.sub("pose")
+    furniture = FurnitureSpec(
+        name=name,
+        size=size,
+        x=pose.get("x", _number()),
+        y=pose.get("y", _number()),
+        yaw_deg=pose.get("yaw_deg", _number(-360.0, 360.0), 0.0),
+        texture=_texture(f.sub("texture"), allow_mesh=False),
+    )
+    pose.done()
+    f.done()
+    return furniture
+
+
+def _parse_room(f: _Fields, table: TableSpec) -> RoomSpec:
+    size = f.get("size", _vector(2, _number(0.5, _MAX_ROOM_SIZE)))
+    height = f.get("height", _number(0.5, _MAX_ROOM_HEIGHT))
+    if height <= table.height:
+        raise f.error("height", f"{height!r} must be above table.height ({table.height})")
+    center = f.get("center", _vector(2), (0.0, 0.0))
+    floor = _texture(f.sub("floor_texture"), allow_mesh=False)
+    wall = _texture(f.sub("wall_texture"), allow_mesh=False)
+    overrides: list[tuple[str, TextureSpec]] = []
+    if f.has("wall_textures"):
+        walls = f.sub("wall_textures")
+        overrides = [
+            (side, _texture(walls.sub(side), allow_mesh=False))
+            for side in WALL_SIDES
+            if walls.has(side)
+        ]
+        walls.done()
+    ceiling = (
+        _texture(f.sub("ceiling_texture"), allow_mesh=False) if f.has("ceiling_texture") else None
+    )
+    raw = f.get("furniture", lambda v: v, [])
+    if not isinstance(raw, list):
+        raise f.error("furniture", f"expected a list of furniture, got {_describe(raw)}")
+    furniture = tuple(
+        _parse_furniture(_Fields(item, f.path(f"furniture[{i}]"), f.source), size, height)
+        for i, item in enumerate(raw)
+    )
+    names: dict[str, int] = {}
+    for i, item in enumerate(furniture):
+        if item.name in names:
+            raise f.error(
+                f"furniture[{i}].name",
+                f"duplicate furniture name {item.name!r} (also furniture[{names[item.name]}])",
+            )
+        names[item.name] = i
+    f.done()
+    return RoomSpec(size, height, floor, wall, ceiling, center, furniture, tuple(overrides))
+
+
 def _parse_object(f: _Fields) -> ObjectSpec:
     name = f.get("name", _string)
     if not name.strip():
@@ -813,6 +991,7 @@ def _parse_scene(data: Any, source: Path | None) -> Scene:
     name = top.get("name", _string)
     description = top.get("description", _string, "")
     table = _parse_table(top.sub("table"))
+    room = _parse_room(top.sub("room"), table) if top.has("room") else None
     raw_objects = top.get("objects", lambda v: v)
     if not isinstance(raw_objects, list) or not raw_objects:
         raise top.error("objects", "expected a non-empty list of objects")
@@ -869,6 +1048,7 @@ def _parse_scene(data: Any, source: Path | None) -> Scene:
         source,
         pusher=pusher,
         push_seed=push_seed,
+        room=room,
     )
     _check_geometry(scene, top)
     return scene
@@ -879,12 +1059,16 @@ def _check_geometry(scene: Scene, top: _Fields) -> None:
     from gtsam_ip.sim.meshes import object_geometry
 
     hx, hy = scene.table.size[0] / 2, scene.table.size[1] / 2
+    tops = []
     for i, obj in enumerate(scene.objects):
         try:
             geometry = object_geometry(obj, scene.base_dir)
         except SceneError as exc:
             raise top.error(f"objects[{i}] ({obj.name})", str(exc)) from None
-        p_xy = geometry.support_vertices() @ obj.R_table_obj[:2, :].T + [obj.x, obj.y]
+        support = geometry.support_vertices()
+        R = obj.R_table_obj
+        tops.append(geometry.rest_offset_z(R) + float((support @ R[2, :]).max()))
+        p_xy = support @ R[:2, :].T + [obj.x, obj.y]
         lo, hi = p_xy.min(axis=0), p_xy.max(axis=0)
         if lo[0] < -hx or lo[1] < -hy or hi[0] > hx or hi[1] > hy:
             raise top.error(
@@ -898,3 +1082,75 @@ def _check_geometry(scene: Scene, top: _Fields) -> None:
         x, y = push.start
         if abs(x) > hx or abs(y) > hy:
             raise top.error(f"pushes[{i}].start", f"({x}, {y}) is off the table")
+    if scene.room is not None:
+        _check_room(scene, top, max(tops))
+
+
+def _check_room(scene: Scene, top: _Fields, objects_top: float) -> None:
+    """The table, the furniture and the camera inside the room, the furniture clear of the
+    table and of each other, the room's top above the objects."""
+    room = scene.room
+    assert room is not None
+    lo, hi = room.bounds_xy
+    span = f"x {lo[0]:.3f}..{hi[0]:.3f}, y {lo[1]:.3f}..{hi[1]:.3f}"
+    hx, hy = scene.table.size[0] / 2, scene.table.size[1] / 2
+    if -hx < lo[0] or -hy < lo[1] or hx > hi[0] or hy > hi[1]:
+        raise top.error(
+            "room",
+            f"the table (x +-{hx:.3f}, y +-{hy:.3f}) is not inside the room ({span}); "
+            "make room.size larger or move room.center",
+        )
+    if room.height - scene.table.height < objects_top + _ROOM_CLEARANCE:
+        raise top.error(
+            "room.height",
+            f"{room.height!r}: the room's top must be at least {_ROOM_CLEARANCE} m above the "
+            f"tallest object, whose top is {objects_top:.3f} m above the table "
+            f"({scene.table.height} m above the floor)",
+        )
+    table_xy = _rectangle_corners((0.0, 0.0), (hx, hy), 0.0)
+    tol = _ROOM_OVERLAP_TOLERANCE
+    for i, item in enumerate(room.furniture):
+        key = f"room.furniture[{i}] ({item.name}).pose"
+        corners = item.corners_xy()
+        c_lo, c_hi = corners.min(axis=0), corners.max(axis=0)
+        if np.any(c_lo < lo - tol) or np.any(c_hi > hi + tol):
+            raise top.error(
+                key,
+                f"the furniture is not inside the room: it spans x {c_lo[0]:.3f}..{c_hi[0]:.3f}, "
+                f"y {c_lo[1]:.3f}..{c_hi[1]:.3f}; the room spans {span}",
+            )
+        depth = _rectangle_penetration(corners, table_xy)
+        if depth > tol:
+            raise top.error(key, f"the furniture overlaps the table by {depth * 1000:.1f} mm")
+        for j, other in enumerate(room.furniture[:i]):
+            depth = _rectangle_penetration(corners, other.corners_xy())
+            if depth > tol:
+                raise top.error(
+                    key,
+                    f"the furniture overlaps room.furniture[{j}] ({other.name}) by "
+                    f"{depth * 1000:.1f} mm",
+                )
+    floor_z, ceiling_z = -scene.table.height, room.height - scene.table.height
+    cameras: list[tuple[str, np.ndarray]] = []
+    if scene.robot is not None:
+        x, y = scene.robot.T_world_base(scene.table.height)[:2, 3]
+        if not (lo[0] < x < hi[0] and lo[1] < y < hi[1]):
+            raise top.error(
+                "robot.base", f"the robot's base at ({x:.3f}, {y:.3f}) is outside the room ({span})"
+            )
+        cameras.append(("robot", scene.T_world_cam()[:3, 3]))  # the head camera
+    elif scene.camera is not None:
+        cameras.append(("camera", scene.camera.T_world_cam()[:3, 3]))
+    else:
+        assert scene.camera_trajectory is not None
+        cameras += [
+            (f"camera_trajectory.waypoints[{i}]", w.T_world_cam()[:3, 3])
+            for i, w in enumerate(scene.camera_trajectory.waypoints)
+        ]
+    for key, (x, y, z) in cameras:
+        if not (lo[0] < x < hi[0] and lo[1] < y < hi[1] and floor_z < z < ceiling_z):
+            raise top.error(
+                key,
+                f"the camera at ({x:.3f}, {y:.3f}, {z:.3f}) is outside the room ({span}, "
+                f"z {floor_z:.3f}..{ceiling_z:.3f})",
+            )

@@ -16,8 +16,9 @@ import numpy as np
 
 from gtsam_ip.errors import SceneError
 
-#: Procedural styles; the first is the default of objects, ``wood`` suits a table.
-STYLES = ("marks", "blobs", "wood", "noise")
+#: Procedural styles; the first is the default of objects, ``wood`` suits a table (or a
+#: floor), ``plaster`` a room's wall.
+STYLES = ("marks", "blobs", "wood", "noise", "plaster")
 
 _GLYPHS = string.ascii_letters + string.digits + "#%&@?+"
 
@@ -41,6 +42,8 @@ def procedural_texture(
         return _blobs(width, height, rng, px_per_m)
     if style == "wood":
         return _wood(width, height, rng, px_per_m)
+    if style == "plaster":
+        return _plaster(width, height, rng, px_per_m)
     return _noise_texture(width, height, rng, px_per_m)
 
 
@@ -212,8 +215,13 @@ def _wood(width: int, height: int, rng: np.random.Generator, px_per_m: float) ->
     for _ in range(rng.poisson(4.0 * (width / px_per_m) * (height / px_per_m) + 1)):
         cx, cy = rng.uniform(0, width), rng.uniform(0, height)
         r = rng.uniform(0.008, 0.02) * px_per_m
-        d2 = ((xs - cx) ** 2 / 2.5 + (ys - cy) ** 2) / (r * r)
-        t = np.where(d2 < 1.0, t * (0.3 + 0.7 * d2), t)
+        # The knot's ellipse (x semi-axis r * sqrt(2.5)) lies within this window; outside
+        # it nothing changes, so only the window is computed.
+        x0, x1 = max(0, int(cx - 1.6 * r) - 1), min(width, int(cx + 1.6 * r) + 2)
+        y0, y1 = max(0, int(cy - 1.1 * r) - 1), min(height, int(cy + 1.1 * r) + 2)
+        win = np.s_[y0:y1, x0:x1]
+        d2 = ((xs[win] - cx) ** 2 / 2.5 + (ys[win] - cy) ** 2) / (r * r)
+        t[win] = np.where(d2 < 1.0, t[win] * (0.3 + 0.7 * d2), t[win])
     light = np.array(rng.uniform([190, 140, 90], [215, 165, 115]), np.float32)
     dark = np.array(rng.uniform([135, 90, 50], [160, 110, 70]), np.float32)
     img = dark + (light - dark) * t[..., None]
@@ -230,3 +238,43 @@ def _noise_texture(
     lo, hi = img.min(), img.max()
     img = (img - lo) / max(hi - lo, 1e-6)
     return (40 + 190 * img).astype(np.uint8)
+
+
+def _plaster(width: int, height: int, rng: np.random.Generator, px_per_m: float) -> np.ndarray:
+    """A painted wall: a light, barely saturated colour with low-contrast mottling (about +-4 %
+    in brightness, 1-30 cm) and fine grain, and a few framed pictures (30-90 cm wide, one per
+    5 square metres, not overlapping) centred 25-60 % of the image height below its top, where
+    pictures hang on a wall whose texture runs from its top (row 0) down to the floor. Texture
+    for the static map that stays sparse: its keypoints come mostly from the pictures."""
+    import colorsys
+
+    hue, sat, val = rng.random(), rng.uniform(0.03, 0.15), rng.uniform(0.78, 0.92)
+    base = np.array(colorsys.hsv_to_rgb(hue, sat, val), np.float32) * 255.0
+    mottle = _fractal_noise(width, height, rng, 0.3 * px_per_m, 4) - 0.5
+    grain = _value_noise(width, height, rng, 0.003 * px_per_m) - 0.5
+    img = base * (1.0 + 0.08 * mottle + 0.03 * grain)[..., None]
+    area_m2 = (width / px_per_m) * (height / px_per_m)
+    placed: list[tuple[int, int, int, int]] = []
+    for _ in range(rng.poisson(0.2 * area_m2)):
+        w = rng.uniform(0.3, 0.9) * px_per_m
+        h = w * rng.uniform(0.6, 1.4)
+        cx, cy = rng.uniform(0, width), rng.uniform(0.25, 0.6) * height
+        x0, x1 = max(0, int(cx - w / 2)), min(width, int(cx + w / 2))
+        y0, y1 = max(0, int(cy - h / 2)), min(height, int(cy + h / 2))
+        border = max(1, int(rng.uniform(0.01, 0.04) * px_per_m))
+        colour = _random_color(rng, dark=bool(rng.random() < 0.6))
+        scale = px_per_m * rng.uniform(1.5, 3.0)  # the picture's marks 1.5-3 times larger
+        draw = _marks if rng.random() < 0.5 else _blobs
+        gap = int(0.1 * px_per_m)
+        if x1 - x0 <= 2 * border or y1 - y0 <= 2 * border:
+            continue
+        if any(
+            x0 < b1 + gap and b0 < x1 + gap and y0 < c1 + gap and c0 < y1 + gap
+            for b0, b1, c0, c1 in placed
+        ):
+            continue
+        placed.append((x0, x1, y0, y1))
+        img[y0:y1, x0:x1] = colour
+        iw, ih = x1 - x0 - 2 * border, y1 - y0 - 2 * border
+        img[y0 + border : y1 - border, x0 + border : x1 - border] = draw(iw, ih, rng, scale)
+    return np.clip(img, 0, 255).astype(np.uint8)

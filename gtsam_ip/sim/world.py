@@ -3,7 +3,8 @@ settling, pushing, rendering.
 
 One :class:`World` owns one pybullet DIRECT client and a temporary folder for the OBJ and PNG
 files it writes; :meth:`World.close` (or ``with``) disconnects and removes both. The world
-frame is the scene's table frame (origin at the centre of the table top, z up).
+frame is the scene's table frame (origin at the centre of the table top, z up). A scene's
+``room`` (floor, walls, ceiling, furniture) becomes static bodies, background in the masks.
 
 Determinism: a fixed time step and solver iteration count, deterministic overlapping pairs,
 textures and bodies created in a fixed order, noise drawn from a Generator seeded by ``seed``,
@@ -124,6 +125,13 @@ class WorldConfig(ConfigSection):
     table_texture_px_per_m: float = bounded(
         500.0, 10.0, 10000.0, doc="texel density of the table top texture (texels per metre)"
     )
+    room_texture_px_per_m: float = bounded(
+        200.0,
+        10.0,
+        2000.0,
+        doc="texel density of the room's floor, wall, ceiling and furniture textures "
+        "(texels per metre; 200 keeps a 5 x 4 m room's textures near 5 Mtexels)",
+    )
     mesh_texture_px: int = bounded(
         1024, 16, 8192, doc="side of procedural textures on meshes with their own UVs (px)"
     )
@@ -219,7 +227,15 @@ class World:
                 meshes.object_geometry(o, scene.base_dir, self.config.texture_px_per_m)
                 for o in scene.objects
             ]
+            self.room_parts = (
+                []
+                if scene.room is None
+                else meshes.room_parts(
+                    scene.room, scene.table.height, self.config.room_texture_px_per_m
+                )
+            )
             texture_ids = self._load_textures()  # before any body (pybullet texture-id bug)
+            n = len(scene.objects)
             self.table_id = self._create_table(texture_ids[0])
             self.object_ids = [
                 self._create_object(i, obj, texture_ids[i + 1])
@@ -227,10 +243,18 @@ class World:
             ]
             self.push_rng = np.random.default_rng(scene.push_seed)
             self.actuator: Actuator = self._create_actuator(robot_config)
+            # The room after everything else: the other bodies keep their ids without it.
+            self.room_ids = [
+                self._create_room_part(part, tid)
+                for part, tid in zip(self.room_parts, texture_ids[n + 1 :], strict=True)
+            ]
+            if isinstance(self.actuator, FetchArm) and self.room_ids:
+                self._fit_robot_in_room(self.actuator.body)
+            self._check_far_plane()
             _raise_on_overlaps(
                 p, self.client, scene, self.object_ids, self.config.overlap_tolerance_m
             )
-            bodies = [self.table_id, *self.actuator.bodies, *self.object_ids]
+            bodies = [self.table_id, *self.actuator.bodies, *self.object_ids, *self.room_ids]
             lut = np.full(max(bodies) + 2, -1, np.int32)
             for body in self.actuator.bodies:
                 lut[body + 1] = self.actuator.mask_value
@@ -291,6 +315,17 @@ class World:
 
         Every image is re-encoded with sides that are multiples of 4 (EGL upload alignment).
         """
+        image = self._texture_array(spec, size, geometry, px_per_m)
+        return None if image is None else self._write_texture(image)
+
+    def _texture_array(
+        self,
+        spec: TextureSpec,
+        size: tuple[int, int] | None,
+        geometry: meshes.ObjectGeometry | None,
+        px_per_m: float,
+    ) -> np.ndarray | None:
+        """The texture image of a surface (see :meth:`_texture_image`); None for flat colour."""
         if spec.type == "none":
             return None
         if geometry is not None and geometry.visual.uvs is None:
@@ -305,24 +340,43 @@ class World:
                     self.scene.label,
                     "texture type 'mesh': the mesh's material names no texture image (map_Kd)",
                 )
-            image = textures.image_texture(geometry.visual.texture_file)
-        elif spec.type == "image" and size is None:  # a mesh's own UVs span the whole image
-            image = textures.image_texture(self.scene.resolve(spec.path or ""))
-        elif spec.type == "image":
-            image = textures.image_texture(self.scene.resolve(spec.path or ""), *size)
-        else:
-            if size is None:  # a mesh with its own UVs
-                side = meshes.texture_side(self.config.mesh_texture_px)
-                size = (side, side)
-            assert spec.seed is not None and spec.style is not None
-            image = textures.procedural_texture(size[0], size[1], spec.seed, spec.style, px_per_m)
+            return textures.image_texture(geometry.visual.texture_file)
+        if spec.type == "image" and size is None:  # a mesh's own UVs span the whole image
+            return textures.image_texture(self.scene.resolve(spec.path or ""))
+        if spec.type == "image":
+            return textures.image_texture(self.scene.resolve(spec.path or ""), *size)
+        if size is None:  # a mesh with its own UVs
+            side = meshes.texture_side(self.config.mesh_texture_px)
+            size = (side, side)
+        assert spec.seed is not None and spec.style is not None
+        return textures.procedural_texture(size[0], size[1], spec.seed, spec.style, px_per_m)
+
+    def _write_texture(self, image: np.ndarray) -> Path:
         path = self._dir / f"texture{self._texture_count}.png"
         self._texture_count += 1
         textures.write_png(image, path)
         return path
 
+    def _room_texture_images(self) -> list[Path | None]:
+        """Texture images of the room's parts; the walls' columns of their shared strip."""
+        images: list[Path | None] = []
+        strips: dict[tuple, np.ndarray | None] = {}
+        for part in self.room_parts:
+            key = (part.texture, part.texture_size, part.px_per_m)
+            if part.columns is None or key not in strips:
+                image = self._texture_array(part.texture, part.texture_size, None, part.px_per_m)
+                if part.columns is not None:
+                    strips[key] = image
+            else:
+                image = strips[key]
+            if image is not None and part.columns is not None:
+                image = np.ascontiguousarray(image[:, part.columns[0] : part.columns[1]])
+            images.append(None if image is None else self._write_texture(image))
+        return images
+
     def _load_textures(self) -> list[int]:
-        """pybullet texture ids of the table and every object (-1: flat colour)."""
+        """pybullet texture ids of the table, every object and every room part (-1: flat
+        colour)."""
         size_x, size_y = self.scene.table.size
         density = self.config.table_texture_px_per_m
         table_px = (meshes.texture_side(size_x * density), meshes.texture_side(size_y * density))
@@ -333,6 +387,7 @@ class World:
                     obj.texture, geometry.visual.atlas_size, geometry, self.config.texture_px_per_m
                 )
             )
+        images += self._room_texture_images()
         ids = []
         for image in images:
             if image is None:
@@ -406,6 +461,62 @@ class World:
         )
         self._apply_texture(body, texture_id, obj.texture)
         return body
+
+    def _create_room_part(self, part: meshes.StaticPart, texture_id: int) -> int:
+        """A static body of the room (mass 0): its collision boxes and textured visual."""
+        p, c = self._p, self.client
+        col = p.createCollisionShapeArray(
+            [p.GEOM_BOX] * len(part.boxes),
+            halfExtents=[list(half) for _, half in part.boxes],
+            collisionFramePositions=[list(centre) for centre, _ in part.boxes],
+            physicsClientId=c,
+        )
+        vis = self._visual(part.visual, f"room_{_safe(part.name)}", [1, 1, 1, 1])
+        xyz, quat = T_to_xyz_quat(part.T_world_part)
+        body = p.createMultiBody(0.0, col, vis, xyz.tolist(), quat.tolist(), physicsClientId=c)
+        p.changeDynamics(body, -1, restitution=0.0, physicsClientId=c)
+        self._apply_texture(body, texture_id, part.texture)
+        return body
+
+    def _fit_robot_in_room(self, robot: int) -> None:
+        """The Fetch (fixed base) and the floor never collide, as without a room (its base's
+        collision mesh is 1.4 cm above the floor); SceneError when it touches a wall, the
+        ceiling or furniture."""
+        p, c = self._p, self.client
+        for part, body in zip(self.room_parts, self.room_ids, strict=True):
+            if part.name == "floor":
+                for link in range(-1, p.getNumJoints(robot, physicsClientId=c)):
+                    p.setCollisionFilterPair(robot, body, link, -1, 0, physicsClientId=c)
+                continue
+            pts = p.getClosestPoints(robot, body, 0.0, physicsClientId=c)
+            if pts:
+                link = pts[0][3]
+                link_name = (
+                    "base_link"
+                    if link < 0
+                    else p.getJointInfo(robot, link, physicsClientId=c)[12].decode()
+                )
+                raise SceneError(
+                    self.scene.label,
+                    f"robot: the Fetch at rest ({link_name}) touches the room's {part.name}; "
+                    "move robot.base",
+                )
+
+    def _check_far_plane(self) -> None:
+        """Warn when part of the room can lie beyond the far clip plane (rendered as
+        background: no depth, mask -1)."""
+        room = self.scene.room
+        if room is None:
+            return
+        diagonal = math.hypot(*room.size, room.height)
+        if diagonal > self.config.far_m:
+            log.warning(
+                "%s: the room's diagonal (%.2f m) exceeds WorldConfig.far_m = %.2f m: its far "
+                "parts may render as background",
+                self.scene.label,
+                diagonal,
+                self.config.far_m,
+            )
 
     def _create_actuator(self, robot_config: RobotConfig | None) -> Actuator:
         if self.scene.pusher == "arm":
@@ -622,7 +733,7 @@ class World:
 
         Returns the frame with noise applied (when the world has a noise model) and its
         ground truth: the camera pose, every object's pose, the instance mask (object index
-        per pixel; -1 for table, finger and background, :data:`ROBOT_MASK_VALUE` (65534)
+        per pixel; -1 for table, room, finger and background, :data:`ROBOT_MASK_VALUE` (65534)
         for the Fetch) and, with the Fetch, its joint positions and link transforms.
         ``timestamp_ns`` defaults to the simulated time.
         """
