@@ -4,7 +4,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from gtsam_ip.config import ConfigSection, FieldValueError, bounded
+from gtsam_ip.depth_model import axial_sigma_m
 
 
 @dataclass(frozen=True)
@@ -33,7 +36,18 @@ class FrontendConfig(ConfigSection):
         0.0,
         10.0,
         doc="A keypoint is dropped when max - min valid depth in its 3x3 neighbourhood exceeds "
-        "this (it sits on a depth discontinuity); 0 disables the test.",
+        "this, or depth_edge_sigmas depth-noise sigmas at its depth if more (it sits on a "
+        "depth discontinuity); 0 disables the test. The same bound keeps other surfaces out "
+        "of the keypoint depth fit.",
+    )
+    depth_edge_sigmas: float = bounded(
+        0.0,
+        0.0,
+        100.0,
+        doc="... in sigmas of the depth noise model below (Kinect-class noise: 4 sigma is "
+        "5.5 cm at 3 m, 10 cm at 4 m). 0 (default) keeps the fixed bound: 2-4 sigma made "
+        "frame-to-frame drift worse on TUM fr1_rpy (4.9 -> 6.3-6.5 mm) and on the room scene "
+        "(1.30 -> 1.33 mm); see docs/design.md.",
     )
     keypoint_depth_window: int = bounded(
         5,
@@ -100,7 +114,19 @@ class FrontendConfig(ConfigSection):
         2, 1, 16, doc="Pixel stride of the organized cloud for plane labelling and clustering."
     )
     cluster_distance_m: float = bounded(
-        0.02, 0.0001, 1.0, doc="Neighbouring pixels closer than this in 3D join one cluster."
+        0.02,
+        0.0001,
+        1.0,
+        doc="Neighbouring pixels closer than this in 3D join one cluster, or, if more, "
+        "cluster_spacing_factor times their spacing on the surface plus cluster_noise_sigmas "
+        "depth-noise sigmas at their depth (so that surfaces stay whole from 0.5 m to 4 m: "
+        "at 1 m the 2 cm hold; at 3 m a 2 x 2 px stride spaces cells 2.2 cm apart).",
+    )
+    cluster_spacing_factor: float = bounded(
+        2.0, 0.0, 100.0, doc="... the factor on the cells' spacing (z x stride / fx)."
+    )
+    cluster_noise_sigmas: float = bounded(
+        3.0, 0.0, 100.0, doc="... and the factor on the depth noise sigma."
     )
     min_cluster_pixels: int = bounded(
         100, 0, 10_000_000, doc="Clusters of fewer full-resolution pixels are dropped (label -1)."
@@ -116,7 +142,35 @@ class FrontendConfig(ConfigSection):
         "at 1 m, about the voxel size the maps downsample their unions to.",
     )
 
+    # --- the sensor's depth noise, for the depth-dependent thresholds above
+    depth_noise_a_m: float = bounded(
+        0.0012, 0.0, 1.0, doc="Axial depth noise sigma(z) = a + b (z - z0)^2: a (m)."
+    )
+    depth_noise_b_per_m: float = bounded(0.0019, 0.0, 1.0, doc="... b (m per m^2).")
+    depth_noise_z0_m: float = bounded(0.4, 0.0, 10.0, doc="... z0 (m) (Nguyen et al. 2012).")
+
     seed: int = bounded(0, 0, 2**63 - 1, doc="Seed of the plane RANSAC (re-seeded per frame).")
+
+    def depth_sigma_m(self, z):
+        """The sensor's axial depth noise at depth ``z`` (m); ``z`` may be an array."""
+        return axial_sigma_m(
+            z, self.depth_noise_a_m, self.depth_noise_b_per_m, self.depth_noise_z0_m
+        )
+
+    def edge_threshold_m(self, z):
+        """The depth-discontinuity threshold at depth ``z`` (``depth_edge_m`` and ``_sigmas``)."""
+        if self.depth_edge_m <= 0:
+            return np.zeros(np.shape(z))
+        return np.maximum(self.depth_edge_m, self.depth_edge_sigmas * self.depth_sigma_m(z))
+
+    def cluster_threshold_m(self, z, stride: int, fx: float):
+        """The cluster linking distance at depth ``z`` for cells ``stride`` pixels apart."""
+        spacing = np.abs(z) * stride / fx
+        return np.fmax(
+            self.cluster_distance_m,
+            self.cluster_spacing_factor * spacing
+            + self.cluster_noise_sigmas * self.depth_sigma_m(np.abs(z)),
+        )
 
     def __post_init__(self) -> None:
         super().__post_init__()

@@ -156,8 +156,9 @@ class FrontEnd:
 
         t = time.perf_counter()
         min_cells = int(np.ceil(cfg.min_cluster_pixels / (ss * ss)))
-        grid = segment_grid(cloud_s, plane_cells, len(planes), cfg.cluster_distance_m, min_cells)
-        labels = upsample_labels(grid, ss, depth, cloud_s[..., 2], cfg.cluster_distance_m)
+        link = cfg.cluster_threshold_m(cloud_s[..., 2], ss, frame.intrinsics.fx)
+        grid = segment_grid(cloud_s, plane_cells, len(planes), link, min_cells)
+        labels = upsample_labels(grid, ss, depth, cloud_s[..., 2], link)
         num_segments = max(len(planes), int(grid.max()) + 1)
         num_pixels = np.bincount(labels.ravel() + 1, minlength=num_segments + 1)[1:]
         cs = cfg.cloud_stride
@@ -191,10 +192,10 @@ class FrontEnd:
         cfg = self.config
         labels = geometry.labels
         num_segments = geometry.num_segments
-        z, ok = depth_at_keypoints(depth, uv, cfg.depth_edge_m)
+        z, ok = depth_at_keypoints(depth, uv, cfg.edge_threshold_m)
         if cfg.keypoint_depth_window > 1:
             z_fit = fit_keypoint_depth(
-                depth, uv, z, ok, cfg.keypoint_depth_window, cfg.depth_edge_m
+                depth, uv, z, ok, cfg.keypoint_depth_window, cfg.edge_threshold_m
             )
             z = np.where(np.isfinite(z_fit), z_fit, z)
         uv = uv[ok]

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import functools
 import logging
+from collections.abc import Callable
 
 import cv2
 import numpy as np
@@ -60,14 +61,15 @@ class SiftDetector:
 
 
 def depth_at_keypoints(
-    depth: np.ndarray, uv: np.ndarray, depth_edge_m: float
+    depth: np.ndarray, uv: np.ndarray, depth_edge_m: float | Callable[[np.ndarray], np.ndarray]
 ) -> tuple[np.ndarray, np.ndarray]:
     """Depth at each keypoint's nearest pixel and whether it is usable.
 
-    A keypoint is usable when its pixel is inside the image with finite depth and, if
-    ``depth_edge_m > 0``, the spread (max - min) of the finite depths of its 3x3
-    neighbourhood is at most ``depth_edge_m``: on a depth discontinuity the rounded
-    pixel may belong to either surface. Returns ``(z, ok)``, both (N,).
+    A keypoint is usable when its pixel is inside the image with finite depth and, if the
+    threshold is positive, the spread (max - min) of the finite depths of its 3x3
+    neighbourhood is at most the threshold: on a depth discontinuity the rounded pixel may
+    belong to either surface. ``depth_edge_m`` is a number or a function of the depths
+    (the threshold at each keypoint's depth). Returns ``(z, ok)``, both (N,).
     """
     h, w = depth.shape
     n = uv.shape[0]
@@ -77,7 +79,8 @@ def depth_at_keypoints(
     z = np.full(n, np.nan)
     z[inside] = depth[row[inside], col[inside]]
     ok = inside & np.isfinite(z)
-    if depth_edge_m > 0 and ok.any():
+    threshold = _threshold_at(depth_edge_m, z[ok])
+    if ok.any() and np.any(threshold > 0):
         offsets = np.arange(-1, 2)
         rr = np.clip(row[ok, None, None] + offsets[None, :, None], 0, h - 1)
         cc = np.clip(col[ok, None, None] + offsets[None, None, :], 0, w - 1)
@@ -85,8 +88,15 @@ def depth_at_keypoints(
         # The centre is finite, so nanmax/nanmin see at least one value.
         spread = np.nanmax(patch, axis=1) - np.nanmin(patch, axis=1)
         idx = np.flatnonzero(ok)
-        ok[idx[spread > depth_edge_m]] = False
+        ok[idx[(threshold > 0) & (spread > threshold)]] = False
     return z, ok
+
+
+def _threshold_at(threshold, z: np.ndarray) -> np.ndarray:
+    """A threshold given as a number or a function of depth, evaluated at depths ``z``."""
+    if callable(threshold):
+        return np.asarray(threshold(z), dtype=float)
+    return np.full(z.shape, float(threshold))
 
 
 def fit_keypoint_depth(
@@ -95,14 +105,15 @@ def fit_keypoint_depth(
     z_nearest: np.ndarray,
     ok: np.ndarray,
     window: int,
-    max_deviation_m: float,
+    max_deviation_m: float | Callable[[np.ndarray], np.ndarray],
 ) -> np.ndarray:
     """Depth at sub-pixel keypoints from an affine fit of inverse depth over a window.
 
     On a plane, 1/z is exactly affine in (u, v), so the fit is unbiased on planar patches
     and averages independent per-pixel noise over the window's valid pixels. Pixels
-    further than ``max_deviation_m`` from the nearest pixel's depth ``z_nearest`` belong
-    to another surface and are left out (when ``max_deviation_m > 0``). Keypoints
+    further than ``max_deviation_m`` (a number, or a function of depth evaluated at
+    ``z_nearest``) from the nearest pixel's depth ``z_nearest`` belong to another surface and
+    are left out (where the threshold is positive). Keypoints
     with fewer than 6 valid pixels in the window (or not ``ok``) keep NaN; the caller
     falls back to the nearest pixel. Returns (N,) depths.
     """
@@ -121,8 +132,10 @@ def fit_keypoint_depth(
     inside = (rr >= 0) & (rr < h) & (cc >= 0) & (cc < w)
     vals = depth[np.clip(rr, 0, h - 1), np.clip(cc, 0, w - 1)]
     valid = inside & np.isfinite(vals) & (vals > 0)
-    if max_deviation_m > 0:
-        valid &= np.abs(vals - z_nearest[idx, None, None]) <= max_deviation_m
+    limit = _threshold_at(max_deviation_m, z_nearest[idx])
+    if np.any(limit > 0):
+        near = np.abs(vals - z_nearest[idx, None, None]) <= limit[:, None, None]
+        valid &= near | (limit <= 0)[:, None, None]
     inv = np.where(valid, 1.0 / np.where(valid, vals, 1.0), 0.0).reshape(len(idx), -1)
     m = valid.reshape(len(idx), -1).astype(float)
     # Design matrix [1, du, dv] relative to the sub-pixel keypoint: the intercept is the fit there.

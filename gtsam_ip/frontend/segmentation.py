@@ -18,19 +18,25 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 
-def _links(cloud: np.ndarray, free: np.ndarray, max_dist: float, axis: int) -> np.ndarray:
-    """Whether each cell is linked to its next neighbour along ``axis`` (one cell shorter)."""
+def _links(cloud: np.ndarray, free: np.ndarray, max_dist, axis: int) -> np.ndarray:
+    """Whether each cell is linked to its next neighbour along ``axis`` (one cell shorter);
+    ``max_dist`` is a number or an (h, w) grid (a link takes the larger of its two cells')."""
     a = [slice(None), slice(None)]
     b = [slice(None), slice(None)]
     a[axis], b[axis] = slice(None, -1), slice(1, None)
     a, b = tuple(a), tuple(b)
     diff = cloud[a] - cloud[b]
-    close = np.einsum("ijk,ijk->ij", diff, diff) < max_dist * max_dist
+    if np.ndim(max_dist):
+        limit = np.fmax(max_dist[a], max_dist[b])
+    else:
+        limit = max_dist
+    close = np.einsum("ijk,ijk->ij", diff, diff) < limit * limit
     return close & free[a] & free[b]
 
 
-def euclidean_clusters(cloud: np.ndarray, free: np.ndarray, max_dist: float) -> np.ndarray:
-    """(h, w) int32 connected-component index of each ``free`` cell, -1 elsewhere.
+def euclidean_clusters(cloud: np.ndarray, free: np.ndarray, max_dist) -> np.ndarray:
+    """(h, w) int32 connected-component index of each ``free`` cell, -1 elsewhere;
+    ``max_dist`` is a number or an (h, w) grid of per-cell distances.
 
     Component indices are arbitrary but deterministic; ``cloud`` must be finite where
     ``free`` is set.
@@ -52,13 +58,14 @@ def segment_grid(
     cloud: np.ndarray,
     plane_labels: np.ndarray,
     num_planes: int,
-    cluster_distance_m: float,
+    cluster_distance_m,
     min_cluster_cells: int,
 ) -> np.ndarray:
     """(h, w) int32 segment id per cell: plane k -> k, clusters num_planes.., -1 for none.
 
     ``plane_labels`` holds the plane index of each plane cell, -1 elsewhere; clusters of
-    fewer than ``min_cluster_cells`` cells are dropped (-1).
+    fewer than ``min_cluster_cells`` cells are dropped (-1). ``cluster_distance_m`` is a
+    number or an (h, w) grid (the linking distance at each cell's depth).
     """
     valid = np.isfinite(cloud[..., 2])
     free = valid & (plane_labels < 0)
@@ -84,7 +91,7 @@ def upsample_labels(
     stride: int,
     depth: np.ndarray,
     grid_depth: np.ndarray,
-    max_depth_step: float,
+    max_depth_step,
 ) -> np.ndarray:
     """Full-resolution (H, W) labels from the nearest grid cell.
 
@@ -92,6 +99,7 @@ def upsample_labels(
     cell's label only when its depth is within ``max_depth_step`` of the cell's (a pixel
     farther than that could not have been linked to the cell, and across a depth edge its
     nearest cell may lie on the other surface); other pixels and invalid depth get -1.
+    ``max_depth_step`` is a number or a grid of the cells' values.
     """
     h, w = depth.shape
     gh, gw = grid_labels.shape
@@ -100,6 +108,8 @@ def upsample_labels(
     # take(take(...)) is 5x faster than fancy indexing with [rows[:, None], cols].
     full = np.take(np.take(grid_labels, rows, axis=0), cols, axis=1)
     cell_z = np.take(np.take(grid_depth, rows, axis=0), cols, axis=1)
+    if np.ndim(max_depth_step):
+        max_depth_step = np.take(np.take(max_depth_step, rows, axis=0), cols, axis=1)
     with np.errstate(invalid="ignore"):
         same = np.abs(depth - cell_z) < max_depth_step  # False where either is NaN
     full[~same] = -1

@@ -183,6 +183,12 @@ class RegistrationConfig(ConfigSection):
         doc="Dense alignment on images averaged over stride x stride blocks (2: 320x240 for "
         "a 640x480 camera).",
     )
+    dense_method: str = bounded(
+        "hybrid",
+        choices=("hybrid", "point_to_plane", "intensity"),
+        doc="Terms of the dense alignment (open3d's tensor odometry methods): photometric and "
+        "depth ('hybrid'), depth only ('point_to_plane') or photometric only.",
+    )
     dense_levels: int = bounded(1, 1, 4, doc="Pyramid levels of the dense alignment.")
     dense_iterations: int = bounded(
         10, 1, 100, doc="Gauss-Newton iterations per pyramid level of the dense alignment."
@@ -232,6 +238,15 @@ class RegistrationConfig(ConfigSection):
         "(inlier RMSE / sqrt(inliers)) weighs the fusion: w = s_d^2 / (s_d^2 + s_s^2) towards "
         "the sparse pose. Measured: sparse s_s 0.06 mm on the simulator (w ~ 0.96), 1.4 mm on "
         "real Kinect frames (w ~ 0.05).",
+    )
+    dense_threads: int = bounded(
+        1,
+        0,
+        256,
+        doc="Threads of open3d's dense alignment (0: open3d's default, all cores). Its "
+        "multi-threaded reduction sums in a thread-dependent order, so results differ in the "
+        "6th decimal from run to run and downstream decisions can flip; 1 keeps runs "
+        "reproducible bit for bit. The stage runs beside SIFT, so one thread costs little.",
     )
 
 

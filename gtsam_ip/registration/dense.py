@@ -129,6 +129,13 @@ def dense_image(frame: RGBDFrame, stride: int, depth_edge_m: float) -> DenseImag
     )
 
 
+_METHODS = {
+    "hybrid": lambda m: m.Hybrid,
+    "point_to_plane": lambda m: m.PointToPlane,
+    "intensity": lambda m: m.Intensity,
+}
+
+
 def align(
     ref: DenseImage,
     cur: DenseImage,
@@ -159,6 +166,9 @@ def align(
         depth_huber_delta=min(config.dense_depth_outlier_m * 0.7, 0.05),
         intensity_huber_delta=0.1,
     )
+    threads = o3d.utility.get_max_threads()
+    if config.dense_threads > 0:
+        o3d.utility.set_max_threads(config.dense_threads)
     try:
         result = odo.rgbd_odometry_multi_scale(
             rgbd(ref),
@@ -168,12 +178,14 @@ def align(
             1.0,
             config.dense_depth_max_m,
             criteria,
-            odo.Method.Hybrid,
+            _METHODS[config.dense_method](odo.Method),
             params,
         )
     except RuntimeError as exc:  # e.g. too few correspondences at a level
         log.debug("dense alignment failed: %s", exc)
         return None
+    finally:
+        o3d.utility.set_max_threads(threads)
     T = result.transformation.numpy().astype(np.float64)  # noqa: N806
     if not np.isfinite(T).all():
         return None
