@@ -59,6 +59,9 @@ class ConfigSection:
             if isinstance(value, float) and math.isnan(value):
                 # NaN passes every range check: all its comparisons are false.
                 raise FieldValueError(section, f.name, f"= {value!r} is not a number")
+            if isinstance(value, float) and math.isinf(value):
+                # inf passes a range open above; no setting means "without limit" by it.
+                raise FieldValueError(section, f.name, f"= {value!r} is not a finite number")
             if lo is not None and value < lo:
                 raise FieldValueError(section, f.name, f"= {value!r} is below its minimum {lo}")
             if hi is not None and value > hi:
@@ -142,7 +145,12 @@ def _coerce(value: Any, hint: Any, file: str, key_path: str) -> Any:
                 raise ConfigError(f"{where}: expected a number, got {value!r}") from None
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise ConfigError(f"{where}: expected a number, got {value!r}")
-        return float(value)
+        try:
+            return float(value)
+        except OverflowError:  # an integer beyond float's range
+            raise ConfigError(
+                f"{where}: {len(str(abs(value)))}-digit integer is beyond a float's range"
+            ) from None
     if hint is int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise ConfigError(f"{where}: expected an integer, got {value!r}")
@@ -202,7 +210,18 @@ def load_strict_yaml(text: str, error: Callable[[str], Exception]) -> Any:
         mark = getattr(exc, "problem_mark", None)
         at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
         problem = getattr(exc, "problem", None) or str(exc)
-        raise error(f"malformed YAML{at}: {problem}") from None
+        raise error(f"malformed YAML{at}: {' '.join(str(problem).split())}") from None
+    except RecursionError:
+        # PyYAML's scanner and composer recurse once per level of nesting.
+        raise error(
+            "malformed YAML: nested too deeply to parse (beyond Python's recursion limit)"
+        ) from None
+    except (ValueError, TypeError, OverflowError) as exc:
+        # A scalar its constructor cannot convert: an integer of thousands of digits, a
+        # date such as 2024-13-45, a !!binary that is not base64.
+        raise error(
+            f"malformed YAML: a value cannot be read ({' '.join(str(exc).split())})"
+        ) from None
 
 
 def load_yaml_mapping(path: str | Path) -> dict[str, Any]:

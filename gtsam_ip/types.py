@@ -22,6 +22,13 @@ import numpy as np
 
 DEFAULT_FRAME_ID = "head_camera_rgb_optical_frame"
 
+#: The largest image side (pixels) the data model accepts: intrinsics, image files and
+#: messages beyond it are refused before anything is allocated for them.
+MAX_IMAGE_SIDE = 32768
+#: The largest magnitude of a focal length or principal point (pixels) of :class:`Intrinsics`:
+#: far beyond any real camera, and small enough that no projection overflows.
+MAX_PIXEL_COORDINATE = 1e6
+
 
 #: Distortion models by their ROS ``distortion_model`` names: OpenCV's coefficient order,
 #: ``plumb_bob`` (ROS) / ``radtan`` (Kalibr) ``k1 k2 p1 p2 k3``, ``rational_polynomial``
@@ -73,6 +80,38 @@ class Intrinsics:
     distortion: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
+        # NaN passes every comparison as false, inf every bound: refuse both here, so that a
+        # library user (not only the CLI) learns which value is wrong before any projection.
+        for name in ("fx", "fy", "cx", "cy"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | float | np.number):
+                raise ValueError(f"Intrinsics.{name} = {value!r} is not a number")
+            try:
+                finite = bool(np.isfinite(float(value)))
+            except OverflowError:  # an integer beyond float's range
+                finite = False
+            if not finite:
+                raise ValueError(f"Intrinsics.{name} = {value!r} is not a finite number")
+            if name in ("fx", "fy") and not value > 0:
+                raise ValueError(f"Intrinsics.{name} = {value!r} must be positive")
+            if abs(value) > MAX_PIXEL_COORDINATE:
+                raise ValueError(
+                    f"Intrinsics.{name} = {value!r} is beyond {MAX_PIXEL_COORDINATE:g} pixels"
+                )
+        for name in ("width", "height"):
+            value = getattr(self, name)
+            # 0 stands for "not known yet" (drivers that leave CameraInfo's size at 0).
+            whole = isinstance(value, int | np.integer) or (
+                isinstance(value, float | np.floating)
+                and bool(np.isfinite(value))
+                and value == int(value)
+            )
+            if isinstance(value, bool) or not whole or not 0 <= value <= MAX_IMAGE_SIDE:
+                raise ValueError(
+                    f"Intrinsics.{name} = {value!r} must be a whole number from 0 to "
+                    f"{MAX_IMAGE_SIDE}"
+                )
+            object.__setattr__(self, name, int(value))
         if self.distortion is not None:
             n = len(self.distortion)
             model = "rational_polynomial" if n > 5 else "plumb_bob"

@@ -142,3 +142,217 @@ def test_a_tum_folder_without_intrinsics_names_the_camera_options(tmp_path):
     r = _run("info", seq)
     assert r.returncode == 1 and len(r.stderr.strip().splitlines()) == 1
     assert "--camera tum-fr1, tum-fr2 or tum-fr3" in r.stderr and "--intrinsics" in r.stderr
+
+
+# ------------------------------------------------------------------ issue 9: bad input
+
+
+def _one_line(r, command, code=1):
+    """Exit ``code`` with the error on the last stderr line (exit 1: the only line)."""
+    assert r.returncode == code, (r.stdout, r.stderr)
+    assert "Traceback" not in r.stderr
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    if code == 1:
+        assert len(lines) == 1, r.stderr
+    assert lines[-1].startswith(f"gtsam-ip {command}: error: "), lines
+    return lines[-1]
+
+
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (
+            ["--intrinsics", "554", "554", "320", "240", "nan", "480"],
+            "argument --intrinsics: must be a finite number, got 'nan'",
+        ),
+        (
+            ["--intrinsics", "554", "554", "320", "240", "640", "inf"],
+            "argument --intrinsics: must be a finite number, got 'inf'",
+        ),
+        (
+            ["--intrinsics", "nan", "554", "320", "240", "640", "480"],
+            "argument --intrinsics: must be a finite number, got 'nan'",
+        ),
+        (
+            ["--intrinsics", "1e300", "554", "320", "240", "640", "480"],
+            "--intrinsics: invalid values 1e+300 554 320 240 640 480 (positive FX FY",
+        ),
+        (
+            ["--sync-tolerance", "inf"],
+            "argument --sync-tolerance: must be a finite positive number",
+        ),
+        (["--sync-tolerance", "1e300"], "argument --sync-tolerance: must be at most 60, got"),
+        (
+            ["--depth-scale", "nan"],
+            "argument --depth-scale: must be a finite positive number, got 'nan'",
+        ),
+        (["--depth-scale", "1e-300"], "argument --depth-scale: must be at least 0.001, got"),
+        (["--rate", "nan"], "argument --rate: must be a finite positive number, got 'nan'"),
+        (["--rate", "1e-300"], "argument --rate: must be at least 0.001, got '1e-300'"),
+        (["--distortion", "1e300", "0", "0", "0", "0"], "argument --distortion: must be at most"),
+    ],
+)
+def test_numbers_out_of_range_name_the_option_as_typed(tmp_path, args, needle):
+    seq = _tum_folder(tmp_path)
+    for command in (["info", seq], ["run", seq, "--out", tmp_path / "run"]):
+        r = _run(*command, *args)
+        assert needle in _one_line(r, command[0], code=2)
+        assert "ReadOptions" not in r.stderr
+    assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["--seed", "-1"], "argument --seed: must be an integer >= 0, got '-1'"),
+        (["--frames", "10000000000"], "argument --frames: must be at most 100000"),
+    ],
+)
+def test_record_counts_out_of_range_are_usage_errors(tmp_path, args, needle):
+    r = _run("record", "moving_camera", "--out", tmp_path / "x.mcap", *args)
+    assert needle in _one_line(r, "record", code=2)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_symbolic_link_loops_are_named_not_tracebacks(tmp_path):
+    seq = _tum_folder(tmp_path)
+    loop = tmp_path / "loop"
+    loop.symlink_to(loop)
+    dangling = tmp_path / "dangling"
+    dangling.symlink_to(tmp_path / "nowhere")
+    cases = [
+        (["run", loop, "--out", tmp_path / "run"], "loop: no such file or folder (a loop of"),
+        (["convert", loop, tmp_path / "out"], "loop: no such file or folder (a loop of"),
+        (["info", loop], "loop: no such file or folder (a loop of symbolic links)"),
+        (["run", seq, "--out", loop], "loop: is a loop of symbolic links"),
+        (["convert", seq, loop], "loop: is a loop of symbolic links"),
+        (["config", "--out", loop], "loop: is a loop of symbolic links"),
+        (["config", "--out", dangling], "dangling: already exists, a symbolic link to the"),
+        (["info", dangling], "a symbolic link to the missing"),
+    ]
+    for args, needle in cases:
+        r = _run(*args)
+        assert needle in _one_line(r, args[0]), (args, r.stderr)
+    assert loop.is_symlink() and dangling.is_symlink()  # neither replaced
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["dangling", "loop", "seq"]
+
+
+def test_deeply_nested_yaml_is_one_line_naming_the_file(tmp_path):
+    deep = tmp_path / "deep.yaml"
+    deep.write_text("[" * 100_000 + "\n")
+    seq = _tum_folder(tmp_path)
+    for args in (
+        ["config", "--check", deep],
+        ["run", seq, "--out", tmp_path / "run", "--config", deep],
+        ["record", deep, "--out", tmp_path / "x.mcap"],
+    ):
+        line = _one_line(_run(*args), args[0])
+        assert f"{deep}: malformed YAML: nested too deeply to parse" in line
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["deep.yaml", "seq"]
+
+
+def _bag_with_a_corrupt_depth_message(tmp_path, n=6, k=2):
+    """An mcap bag of ``n`` small frames whose depth message ``k`` has 256 corrupt bytes."""
+    import numpy as np
+    from rosbags.highlevel import AnyReader
+
+    from gtsam_ip.io import write_sequence
+    from gtsam_ip.io.source import WriteOptions
+    from gtsam_ip.types import Intrinsics, RGBDFrame
+
+    intr = Intrinsics(60.0, 60.0, 31.5, 23.5, 64, 48)
+    rng = np.random.default_rng(0)
+    frames = [
+        RGBDFrame(
+            rng.integers(0, 256, (48, 64, 3), dtype=np.uint8),
+            (1.0 + rng.random((48, 64))).astype(np.float32),
+            intr,
+            10**9 + i * 50_000_000,
+            i,
+        )
+        for i in range(n)
+    ]
+    bag = tmp_path / "seq.mcap"
+    write_sequence(bag, frames, options=WriteOptions(compression="png"))
+    topic = "/head_camera/depth_registered/image_raw"
+    with AnyReader([bag]) as reader:
+        conns = [c for c in reader.connections if c.topic == topic]
+        raw = [bytes(d) for _, _, d in reader.messages(conns)][k]
+    storage = next(bag.glob("*.mcap"))
+    data = bytearray(storage.read_bytes())
+    at = data.find(raw)
+    data[at : at + 256] = rng.integers(0, 256, 256, dtype=np.uint8).tobytes()
+    storage.write_bytes(bytes(data))
+    return bag
+
+
+def test_a_bag_with_a_corrupt_depth_message_says_what_it_dropped(tmp_path):
+    bag = _bag_with_a_corrupt_depth_message(tmp_path)
+    expected = f"WARNING gtsam_ip.cli: {bag}: dropped 1 of 6 frames: 1 undecodable depth message"
+    r = _run("info", bag)
+    assert r.returncode == 0, r.stderr
+    (warning,) = r.stderr.splitlines()
+    assert warning.startswith(expected + " (at 1.1 s: ")
+    assert "frames       5\n" in r.stdout
+    assert "dropped      1 of 6 frames: 1 undecodable depth message (at 1.1 s: " in r.stdout
+    info = json.loads(_run("info", bag, "--json").stdout)
+    assert info["dropped"]["reasons"] == {"depth_undecodable": 1}
+    assert info["dropped"]["entries"][0]["stamp_s"] == "1.100000000"
+
+    r = _run("convert", bag, tmp_path / "out.bag", "-q")
+    assert r.returncode == 0 and r.stderr.startswith(expected), r.stderr
+    assert r.stdout == (
+        f"wrote 5 frames to {tmp_path / 'out.bag'} (ros1); dropped 1 of 6 frames "
+        "(the warning says why)\n"
+    )
+
+    r = _run("run", bag, "--out", tmp_path / "run", "-q")
+    assert r.returncode == 0, r.stderr
+    assert [ln for ln in r.stderr.splitlines() if "dropped" in ln][0].startswith(expected)
+    assert "the sequence lists 6 frames, 1 of them dropped" in r.stdout
+    dropped = json.loads((tmp_path / "run" / "summary.json").read_text())["dropped"]
+    assert dropped["frames_listed"] == 6 and dropped["frames"] == 5
+    assert dropped["frames_dropped"] == 1
+    (entry,) = dropped["entries"]
+    assert entry["reason"] == "depth_undecodable" and entry["stamp_s"] == "1.100000000"
+    assert entry["detail"]
+
+
+def test_a_tum_folder_listing_3_of_8_depth_images_says_5_were_dropped(tmp_path):
+    import numpy as np
+
+    from gtsam_ip.io import write_sequence
+    from gtsam_ip.types import Intrinsics, RGBDFrame
+
+    intr = Intrinsics(60.0, 60.0, 31.5, 23.5, 64, 48)
+    rng = np.random.default_rng(0)
+    frames = [
+        RGBDFrame(
+            rng.integers(0, 256, (48, 64, 3), dtype=np.uint8),
+            np.full((48, 64), 1.0, np.float32),
+            intr,
+            10**9 + i * 50_000_000,
+            i,
+        )
+        for i in range(8)
+    ]
+    seq = tmp_path / "seq"
+    write_sequence(seq, frames)
+    lines = (seq / "depth.txt").read_text().splitlines()
+    (seq / "depth.txt").write_text("\n".join(lines[:6]) + "\n")  # 3 comments, 3 rows
+    r = _run("run", seq, "--out", tmp_path / "run", "-q")
+    assert r.returncode == 0, r.stderr
+    (warning,) = [ln for ln in r.stderr.splitlines() if ln.startswith("WARNING")]
+    assert warning == (
+        f"WARNING gtsam_ip.cli: {seq}: dropped 5 of 8 frames: 5 colour images without a depth "
+        "image within 0.02 s (at 1.15 s, 1.2 s, 1.25 s and 2 more)"
+    )
+    assert "processed 3 of 3 frames" in r.stdout
+    assert "the sequence lists 8 frames, 5 of them dropped" in r.stdout
+    s = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert s["dropped"]["frames_dropped"] == 5 and s["dropped"]["reasons"] == {"rgb_unpaired": 5}
+    assert [e["stamp_s"] for e in s["dropped"]["entries"]] == [
+        f"1.{k:02d}0000000" for k in (15, 20, 25, 30, 35)
+    ]
+    r = _run("info", seq)
+    assert "dropped      5 of 8 frames: 5 colour images without a depth image" in r.stdout

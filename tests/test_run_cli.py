@@ -382,9 +382,9 @@ def test_max_frames_that_is_not_a_positive_integer_is_a_usage_error(one_frame, t
 @pytest.mark.parametrize(
     "args, needle",
     [
-        (["--sync-tolerance", "0"], "argument --sync-tolerance: must be a positive number"),
-        (["--depth-scale", "-5"], "argument --depth-scale: must be a positive number"),
-        (["--rate", "nan"], "argument --rate: must be a positive number, got 'nan'"),
+        (["--sync-tolerance", "0"], "argument --sync-tolerance: must be a finite positive number"),
+        (["--depth-scale", "-5"], "argument --depth-scale: must be a finite positive number"),
+        (["--rate", "nan"], "argument --rate: must be a finite positive number, got 'nan'"),
         (["--intrinsics", "500", "500", "320", "240", "640.5", "480"], "--intrinsics: invalid"),
         (["--camera", "tum-fr9"], "argument --camera: invalid choice: 'tum-fr9'"),
         (["--camera", "tum-fr1", "--intrinsics-file", "x.json"], "not allowed with argument"),

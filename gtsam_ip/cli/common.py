@@ -8,12 +8,52 @@ and :class:`UsageError`: a value of the wrong type or out of range), argparse's 
 from __future__ import annotations
 
 import argparse
+import errno
+import logging
+import os
 import sys
 from pathlib import Path
+
+log = logging.getLogger("gtsam_ip.cli")
+
+#: The largest lens distortion coefficient --distortion takes (in magnitude): real lenses
+#: have coefficients of order 1 (rational models some tens).
+MAX_DISTORTION_COEFFICIENT = 1000.0
 
 
 class UsageError(Exception):
     """A command-line value found bad after parsing: exit 2 with the usage, as argparse does."""
+
+
+def one_line(text: str) -> str:
+    """``text`` with every character that would break or hide a line (newlines, the other
+    line separators Python splits at, control characters) written as its escape: an error
+    that quotes a file name or key as given still prints as one line."""
+    if text.isprintable():
+        return text
+    return "".join(ch if ch.isprintable() else ch.encode("unicode_escape").decode() for ch in text)
+
+
+def one_line_errors(run):
+    """A subcommand's ``run`` whose known errors (:class:`~gtsam_ip.errors.GtsamIpError`)
+    carry a one-line message (:func:`one_line`), whatever input they quote."""
+    import functools
+
+    @functools.wraps(run)
+    def wrapped(args: argparse.Namespace) -> int:
+        from gtsam_ip.errors import GtsamIpError
+
+        try:
+            return run(args)
+        except (GtsamIpError, UsageError) as exc:
+            message = str(exc)
+            if not message.isprintable():
+                exc.args = (one_line(message),)
+                if hasattr(exc, "problem"):  # InputError: str() is built from args
+                    exc.problem = one_line(exc.problem)
+            raise
+
+    return wrapped
 
 
 def _number(text: str, kind: type, what: str, ok) -> int | float:
@@ -40,7 +80,7 @@ def non_negative_int(text: str) -> int:
 
 def positive_float(text: str) -> float:
     """argparse type: a finite number > 0."""
-    return _number(text, float, "a positive number", lambda v: 0 < v < float("inf"))
+    return _number(text, float, "a finite positive number", lambda v: 0 < v < float("inf"))
 
 
 def finite_float(text: str) -> float:
@@ -48,11 +88,49 @@ def finite_float(text: str) -> float:
     return _number(text, float, "a finite number", lambda v: abs(v) < float("inf"))
 
 
+def bounded_float(lo: float, hi: float, *, positive: bool = True):
+    """argparse type: a finite number from ``lo`` to ``hi`` (positive ones only when
+    ``positive``); the error names the bound that was passed."""
+    what = "a finite positive number" if positive else "a finite number"
+
+    def parse(text: str) -> float:
+        value = _number(
+            text, float, what, lambda v: abs(v) < float("inf") and (v > 0 or not positive)
+        )
+        if value < lo:
+            raise argparse.ArgumentTypeError(f"must be at least {lo:g}, got {text!r}")
+        if value > hi:
+            raise argparse.ArgumentTypeError(f"must be at most {hi:g}, got {text!r}")
+        return value
+
+    parse.__name__ = "bounded_float"  # argparse names the type in some messages
+    return parse
+
+
+def bounded_int(lo: int, hi: int):
+    """argparse type: an integer from ``lo`` to ``hi``."""
+    what = "a positive integer" if lo == 1 else f"an integer >= {lo}"
+
+    def parse(text: str) -> int:
+        value = _number(text, int, what, lambda v: v >= lo)
+        if value > hi:
+            raise argparse.ArgumentTypeError(f"must be at most {hi}, got {text!r}")
+        return value
+
+    parse.__name__ = "bounded_int"
+    return parse
+
+
 def add_read_options(parser: argparse.ArgumentParser) -> None:
     """Options of the sequence readers (``SEQUENCE`` inputs)."""
     from gtsam_ip.io.cameras import CAMERAS
     from gtsam_ip.io.registry import FORMATS
-    from gtsam_ip.io.source import ReadOptions
+    from gtsam_ip.io.source import (
+        DEPTH_SCALE_RANGE,
+        MAX_SYNC_TOLERANCE_S,
+        RATE_RANGE_HZ,
+        ReadOptions,
+    )
 
     d = ReadOptions()
     g = parser.add_argument_group(
@@ -79,20 +157,21 @@ def add_read_options(parser: argparse.ArgumentParser) -> None:
     )
     g.add_argument(
         "--sync-tolerance",
-        type=positive_float,
+        type=bounded_float(0.0, MAX_SYNC_TOLERANCE_S),
         default=d.sync_tolerance_s,
         metavar="SEC",
         help="pair RGB and depth, and ground truth with frames, at most this far apart in "
-        "time (%(default)s s, the TUM benchmark's tolerance)",
+        f"time, up to {MAX_SYNC_TOLERANCE_S:g} s (%(default)s s, the TUM benchmark's "
+        "tolerance); what stays unpaired is counted and told in a warning",
     )
     which = g.add_mutually_exclusive_group()
     which.add_argument(
         "--intrinsics",
-        type=float,
+        type=finite_float,
         nargs=6,
         metavar=("FX", "FY", "CX", "CY", "W", "H"),
-        help="pinhole intrinsics; override the sequence's own (bags' camera_info, folders' "
-        "camera files)",
+        help="pinhole intrinsics (positive FX FY, whole W H); override the sequence's own "
+        "(bags' camera_info, folders' camera files)",
     )
     which.add_argument(
         "--camera",
@@ -109,24 +188,27 @@ def add_read_options(parser: argparse.ArgumentParser) -> None:
     )
     g.add_argument(
         "--distortion",
-        type=finite_float,
+        type=bounded_float(-MAX_DISTORTION_COEFFICIENT, MAX_DISTORTION_COEFFICIENT, positive=False),
         nargs=5,
         metavar=("K1", "K2", "P1", "P2", "K3"),
-        help="lens distortion (plumb_bob / radtan, OpenCV's order) replacing that of the "
-        "intrinsics, whatever their source; 0 0 0 0 0 for rectified images",
+        help="lens distortion (plumb_bob / radtan, OpenCV's order; each at most "
+        f"{MAX_DISTORTION_COEFFICIENT:g} in magnitude) replacing that of the intrinsics, "
+        "whatever their source; 0 0 0 0 0 for rectified images",
     )
     g.add_argument(
         "--depth-scale",
-        type=positive_float,
+        type=bounded_float(*DEPTH_SCALE_RANGE),
         metavar="UNITS",
-        help="16-bit depth units per metre (default: TUM 5000, Open3D folders 1000)",
+        help=f"16-bit depth units per metre, {DEPTH_SCALE_RANGE[0]:g} to "
+        f"{DEPTH_SCALE_RANGE[1]:g} (default: TUM 5000, Open3D folders 1000)",
     )
     g.add_argument(
         "--rate",
-        type=positive_float,
+        type=bounded_float(*RATE_RANGE_HZ),
         default=d.rate_hz,
         metavar="HZ",
-        help="Open3D folders: nominal frame rate for timestamps (%(default)s Hz)",
+        help=f"Open3D folders: nominal frame rate for timestamps, {RATE_RANGE_HZ[0]:g} to "
+        f"{RATE_RANGE_HZ[1]:g} Hz (%(default)s Hz)",
     )
     g.add_argument(
         "--gt-world-frame",
@@ -144,17 +226,10 @@ def add_read_options(parser: argparse.ArgumentParser) -> None:
 
 def read_options(args: argparse.Namespace):
     from gtsam_ip.io.source import ReadOptions
-    from gtsam_ip.types import Intrinsics
 
     intr = None
     if args.intrinsics is not None:
-        fx, fy, cx, cy, w, h = args.intrinsics
-        bad = not all(abs(v) < float("inf") for v in args.intrinsics)
-        if bad or w <= 0 or h <= 0 or w != int(w) or h != int(h) or fx <= 0 or fy <= 0:
-            raise UsageError(
-                f"--intrinsics: invalid values {args.intrinsics} (positive FX FY, whole W H)"
-            )
-        intr = Intrinsics(fx, fy, cx, cy, int(w), int(h))
+        intr = _intrinsics_option(args.intrinsics)
     if args.gt_camera_frame is not None and args.gt_world_frame is None:
         raise UsageError("--gt-camera-frame needs --gt-world-frame")
     return ReadOptions(
@@ -173,10 +248,38 @@ def read_options(args: argparse.Namespace):
     )
 
 
+def _intrinsics_option(values: list[float]):
+    """``--intrinsics FX FY CX CY W H`` (each already a finite number) as Intrinsics."""
+    from gtsam_ip.types import MAX_IMAGE_SIDE, MAX_PIXEL_COORDINATE, Intrinsics
+
+    fx, fy, cx, cy, w, h = values
+    shown = " ".join(f"{v:g}" for v in values)
+    rule = (
+        f"positive FX FY, FX FY CX CY at most {MAX_PIXEL_COORDINATE:g} in magnitude, "
+        f"whole W H from 1 to {MAX_IMAGE_SIDE}"
+    )
+    sizes_ok = all(v == int(v) and 1 <= v <= MAX_IMAGE_SIDE for v in (w, h))
+    pixels_ok = fx > 0 and fy > 0 and all(abs(v) <= MAX_PIXEL_COORDINATE for v in (fx, fy, cx, cy))
+    if not (sizes_ok and pixels_ok):
+        raise UsageError(f"--intrinsics: invalid values {shown} ({rule})")
+    try:
+        return Intrinsics(fx, fy, cx, cy, int(w), int(h))
+    except ValueError as exc:  # the library's own check: the same rule
+        raise UsageError(f"--intrinsics: invalid values {shown} ({exc})") from None
+
+
 def open_input(args: argparse.Namespace, path: Path):
     from gtsam_ip.io.registry import open_sequence
 
     return open_sequence(path, args.input_format, read_options(args))
+
+
+def warn_dropped(source) -> None:
+    """The one warning line of a command whose sequence lost frames: what the source's drop
+    account (:meth:`~gtsam_ip.io.source.SequenceSource.drop_summary`) says, naming it."""
+    summary = source.drop_summary()
+    if summary:
+        log.warning("%s", one_line(f"{source.path}: {summary}"))
 
 
 def add_write_options(parser: argparse.ArgumentParser) -> None:
@@ -232,8 +335,18 @@ def progress(iterable, total: int | None, desc: str, quiet: bool = False):
 def check_output(out: Path, overwrite: bool, sequence: Path | None = None) -> None:
     """Refuse an output before any work: existing (without ``--overwrite``), in a missing
     folder, or one that would replace the input ``sequence`` (it or a folder above it)."""
-    from gtsam_ip.errors import OutputError
+    from gtsam_ip.errors import InputError, OutputError
 
+    if _is_symlink_loop(out):
+        raise OutputError(f"{out}: is a loop of symbolic links")
+    if sequence is not None and _is_symlink_loop(sequence):
+        raise InputError(sequence, "no such file or folder (a loop of symbolic links)")
+    if out.is_symlink() and not out.exists() and not overwrite:
+        target = os.readlink(out)
+        raise OutputError(
+            f"{out}: already exists, a symbolic link to the missing {target} "
+            "(pass --overwrite to replace it)"
+        )
     if out.exists() and not overwrite:
         raise OutputError(f"{out}: already exists (pass --overwrite to replace it)")
     parent = out.parent if str(out.parent) else Path(".")
@@ -244,6 +357,20 @@ def check_output(out: Path, overwrite: bool, sequence: Path | None = None) -> No
             raise OutputError(f"{out}: {blocker} is a file, not a folder")
         raise OutputError(f"{out}: the folder {parent} does not exist")
     if sequence is not None:
-        seq, dst = sequence.resolve(), out.resolve()
+        try:
+            seq, dst = sequence.resolve(), out.resolve()
+        except (OSError, RuntimeError) as exc:  # a loop further up: Python < 3.13 says Runtime
+            raise OutputError(f"{out}: cannot resolve the path ({exc})") from None
         if dst == seq or dst in seq.parents:
             raise OutputError(f"{out}: would replace the input sequence {sequence}")
+
+
+def _is_symlink_loop(path: Path) -> bool:
+    """Whether ``path`` (or a folder above it) is a loop of symbolic links."""
+    try:
+        os.stat(path)
+    except OSError as exc:
+        return exc.errno == errno.ELOOP
+    except ValueError:  # e.g. an embedded NUL byte: not a loop; other checks refuse it
+        return False
+    return False

@@ -42,7 +42,9 @@ def add_parser(sub) -> None:
         "--check", type=Path, metavar="FILE", help="validate FILE as 'run --config' would"
     )
     p.add_argument("--overwrite", action="store_true", help="with --out: replace an existing FILE")
-    p.set_defaults(func=run)
+    from gtsam_ip.cli.common import one_line_errors
+
+    p.set_defaults(func=one_line_errors(run))
 
 
 def default_config_yaml() -> str:
@@ -67,6 +69,7 @@ def check_config_file(path: Path) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    from gtsam_ip.cli.common import check_output
     from gtsam_ip.io.atomic import atomic_output
 
     if args.check is not None:
@@ -76,6 +79,7 @@ def run(args: argparse.Namespace) -> int:
     if args.out is None:
         sys.stdout.write(text)
         return 0
+    check_output(args.out, args.overwrite)  # also a symbolic link, broken or in a loop
     with atomic_output(args.out, overwrite=args.overwrite) as tmp:
         tmp.write_text(text)
     print(f"wrote the default configuration to {args.out}")

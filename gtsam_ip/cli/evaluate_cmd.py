@@ -7,7 +7,13 @@ import json
 from pathlib import Path
 from typing import Any
 
-from gtsam_ip.cli.common import add_read_options, check_output, open_input
+from gtsam_ip.cli.common import (
+    add_read_options,
+    check_output,
+    one_line_errors,
+    open_input,
+    warn_dropped,
+)
 
 HELP = """\
 Score a run's maps against the ground truth of the sequence it was made from (a simulated
@@ -41,7 +47,7 @@ def add_parser(sub) -> None:
     p.add_argument("--out", type=Path, required=True, metavar="EVAL_DIR", help="output folder")
     p.add_argument("--overwrite", action="store_true", help="replace an existing EVAL_DIR")
     add_read_options(p)
-    p.set_defaults(func=run)
+    p.set_defaults(func=one_line_errors(run))
 
 
 def run(args: argparse.Namespace) -> int:
@@ -54,6 +60,7 @@ def run(args: argparse.Namespace) -> int:
     run_data, summary, frames = load_run(args.run_dir)
     with open_input(args, args.sequence) as source:
         truth, rgbs = read_truth(source, args.sequence, run_data, summary, frames, args.run_dir)
+        warn_dropped(source)
     metrics = evaluate_discovery(run_data, truth)
     metrics["run"] = str(args.run_dir)
     metrics["sequence"] = str(args.sequence)

@@ -6,7 +6,14 @@ import argparse
 import json
 from pathlib import Path
 
-from gtsam_ip.cli.common import add_read_options, non_negative_int, open_input, progress
+from gtsam_ip.cli.common import (
+    add_read_options,
+    non_negative_int,
+    one_line_errors,
+    open_input,
+    progress,
+    warn_dropped,
+)
 
 HELP = """\
 Print what a sequence holds: format, frames, duration, resolution, intrinsics and lens
@@ -18,7 +25,12 @@ The colour-depth offset is the depth image's stamp minus the colour image's, ove
 frames: a real RGB-D camera does not take both at the same instant (TUM's Kinect: 8-14 ms),
 and the tracking sees the depth as if it were taken with the colour. The share of valid
 depth is measured on up to --sample frames spread over the sequence (all frames with
---sample 0)."""
+--sample 0).
+
+Nothing is dropped silently: colour or depth images without a partner within
+--sync-tolerance, bag messages that cannot be decoded or read, and sampled frames whose
+images cannot be decoded are counted ('dropped', with the reason and the stamps; --json
+lists every one) and told in one warning line."""
 
 
 def add_parser(sub) -> None:
@@ -39,13 +51,14 @@ def add_parser(sub) -> None:
     p.add_argument("--json", action="store_true", help="print the facts as JSON")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     add_read_options(p)
-    p.set_defaults(func=run)
+    p.set_defaults(func=one_line_errors(run))
 
 
 def sequence_info(source, sample: int = 20, quiet: bool = True) -> dict:
     """Facts about an open sequence, as a JSON-serialisable dict."""
     import numpy as np
 
+    from gtsam_ip.errors import GtsamIpError
     from gtsam_ip.types import stamp_offset_summary
 
     n = len(source)
@@ -62,28 +75,44 @@ def sequence_info(source, sample: int = 20, quiet: bool = True) -> dict:
     if n == 0:
         info.update(duration_s=0.0, valid_depth=None, ground_truth={})
         info.update(source.describe())
+        info["dropped"] = source.drop_account()
         return info
     idx = np.arange(n) if sample <= 0 or sample >= n else np.linspace(0, n - 1, sample).round()
     valid, has_pose, has_objects, has_mask = [], False, False, False
+    decoded = []
     for i in progress([int(i) for i in idx], len(idx), "reading", quiet):
-        frame = source[i]
+        try:
+            frame = source[i]
+        except GtsamIpError:
+            continue  # entered in the source's drop account, told below
+        decoded.append(frame)
         valid.append(frame.valid_depth_fraction())
         gt = frame.ground_truth
         if gt is not None:
             has_pose |= gt.T_world_cam is not None
             has_objects |= bool(gt.T_world_obj)
             has_mask |= gt.instance_mask is not None
-    first, last = source[0], source[n - 1]
+    # Stamps without decoding where the format can tell them (a last frame that cannot be
+    # decoded still ends the sequence).
+    first_ns = source.stamp_ns(0)
+    last_ns = source.stamp_ns(n - 1)
+    if (first_ns is None or last_ns is None) and decoded:
+        first_ns, last_ns = decoded[0].timestamp_ns, decoded[-1].timestamp_ns
+    first_ns, last_ns = first_ns or 0, last_ns or 0
     seq_gt = source.ground_truth
     info.update(
-        frame_id=first.frame_id,
-        duration_s=(last.timestamp_ns - first.timestamp_ns) * 1e-9,
-        first_timestamp_s=first.timestamp_s,
-        valid_depth={
-            "mean": float(np.mean(valid)),
-            "min": float(np.min(valid)),
-            "frames_sampled": len(valid),
-        },
+        frame_id=decoded[0].frame_id if decoded else None,
+        duration_s=(last_ns - first_ns) * 1e-9,
+        first_timestamp_s=first_ns * 1e-9,
+        valid_depth=(
+            {
+                "mean": float(np.mean(valid)),
+                "min": float(np.min(valid)),
+                "frames_sampled": len(valid),
+            }
+            if valid
+            else None
+        ),
         ground_truth={
             "camera_poses": has_pose or bool(coverage),
             "frames_with_camera_pose": coverage,
@@ -97,6 +126,7 @@ def sequence_info(source, sample: int = 20, quiet: bool = True) -> dict:
     described = source.describe()
     described.pop("rgb_depth_offset", None)  # the CLI's own key above
     info.update(described)
+    info["dropped"] = source.drop_account()
     return info
 
 
@@ -138,6 +168,9 @@ def format_info(info: dict) -> str:
         lines.append(f"  from       {origin}")
     if info.get("frame_id"):
         lines.append(f"frame id     {info['frame_id']}")
+    dropped = info.get("dropped") or {}
+    if dropped.get("summary"):
+        lines.append(f"dropped      {dropped['summary'].removeprefix('dropped ')}")
     vd = info.get("valid_depth")
     if vd:
         lines.append(
@@ -173,5 +206,6 @@ def format_info(info: dict) -> str:
 def run(args: argparse.Namespace) -> int:
     with open_input(args, args.sequence) as source:
         info = sequence_info(source, args.sample, args.quiet)
+        warn_dropped(source)
     print(json.dumps(info, indent=2) if args.json else format_info(info))
     return 0

@@ -8,12 +8,16 @@ from pathlib import Path
 
 from gtsam_ip.cli.common import (
     add_write_options,
+    bounded_int,
     check_output,
     non_negative_int,
-    positive_int,
+    one_line_errors,
     progress,
     write_options,
 )
+
+#: The most frames --frames asks for: about two hours at 15 Hz, days of rendering.
+MAX_RECORD_FRAMES = 100_000
 
 HELP = """\
 Record a scene of the pybullet tabletop (headless) as an RGB-D sequence with ground
@@ -54,9 +58,18 @@ def add_parser(sub) -> None:
     )
     p.add_argument("scene", metavar="SCENE", help="scene YAML file or shipped scene name")
     p.add_argument("--out", type=Path, required=True, metavar="PATH", help="output sequence")
-    p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise (%(default)s)")
     p.add_argument(
-        "--frames", type=positive_int, metavar="N", help="number of frames, N >= 1 (see above)"
+        "--seed",
+        type=non_negative_int,
+        default=0,
+        metavar="N",
+        help="seed of the sensor noise, N >= 0 (%(default)s)",
+    )
+    p.add_argument(
+        "--frames",
+        type=bounded_int(1, MAX_RECORD_FRAMES),
+        metavar="N",
+        help=f"number of frames, 1 <= N <= {MAX_RECORD_FRAMES} (see above)",
     )
     p.add_argument(
         "--renderer",
@@ -76,7 +89,7 @@ def add_parser(sub) -> None:
     )
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     add_write_options(p)
-    p.set_defaults(func=run)
+    p.set_defaults(func=one_line_errors(run))
 
 
 def run(args: argparse.Namespace) -> int:

@@ -9,9 +9,11 @@ from pathlib import Path
 from gtsam_ip.cli.common import (
     add_read_options,
     check_output,
+    one_line_errors,
     open_input,
     positive_int,
     progress,
+    warn_dropped,
 )
 
 HELP = """\
@@ -27,7 +29,9 @@ atomically:
   DIR/summary.json              frames total/processed/registered, unregistered frames
                                 with the reason, every map with its place in the map
                                 tree, event counts, median timing per stage (ms), the
-                                colour-depth stamp offset, ground-truth coverage
+                                colour-depth stamp offset, ground-truth coverage, and
+                                the frames the sequence dropped ("dropped": unpaired or
+                                undecodable images, with the reason and the stamp)
   DIR/frames.csv                one row per processed frame
   DIR/events.jsonl              one JSON object a line: maps made, keyframes, splits,
                                 contamination skips, novel segments, lost tracking
@@ -50,7 +54,11 @@ recording's ground truth with gtsam-ip evaluate.
 
 The colour and depth images of a real RGB-D camera are not taken at the same instant: the
 summary records the offset between the paired stamps (depth minus colour); the tracking
-does not compensate it. Frames the ground truth does not cover are counted, not evaluated."""
+does not compensate it. Frames the ground truth does not cover are counted, not evaluated.
+
+Nothing is dropped silently: colour or depth images of the sequence that make no frame
+(without a partner within --sync-tolerance, undecodable bag messages) and frames whose
+images cannot be decoded are in summary.json ("dropped") and told in one warning line."""
 
 
 def add_parser(sub) -> None:
@@ -74,7 +82,7 @@ def add_parser(sub) -> None:
     p.add_argument("--overwrite", action="store_true", help="replace an existing DIR")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     add_read_options(p)
-    p.set_defaults(func=run)
+    p.set_defaults(func=one_line_errors(run))
 
 
 def run(args: argparse.Namespace) -> int:
@@ -94,9 +102,9 @@ def run(args: argparse.Namespace) -> int:
             result = run_sequence(source, config, max_frames=n, on_frame=lambda _: bar.update())
         if source.camera_pose_coverage() is not None:
             result.sequence_has_camera_ground_truth = True
-    out = write_run(
-        result, args.out, extra={"sequence": str(args.sequence)}, overwrite=args.overwrite
-    )
+        extra = {"sequence": str(args.sequence), "dropped": source.drop_account()}
+    out = write_run(result, args.out, extra=extra, overwrite=args.overwrite)
+    warn_dropped(source)
     print_summary(json.loads((out / "summary.json").read_text()), out)
     return 0
 
@@ -115,6 +123,12 @@ def print_summary(s: dict, out: Path) -> None:
         print(f"  frame {u['frame']} not registered: {u['reason']}")
     if len(s["unregistered"]) > MAX_LISTED:
         print(f"  ... and {len(s['unregistered']) - MAX_LISTED} more (summary.json)")
+    dropped = s.get("dropped") or {}
+    if dropped.get("frames_dropped") or dropped.get("entries"):
+        print(
+            f"the sequence lists {dropped['frames_listed']} frames, {dropped['frames_dropped']} "
+            "of them dropped (the reasons: the warning, and 'dropped' in summary.json)"
+        )
     if not s["maps"]:
         print("no map was started")
     tree = s.get("map_tree", {})

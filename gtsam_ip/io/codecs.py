@@ -19,6 +19,8 @@ import cv2
 import numpy as np
 
 from gtsam_ip.errors import FormatError
+from gtsam_ip.io.images import decode_image_bytes, decoded_with_complaints
+from gtsam_ip.types import MAX_IMAGE_SIDE
 
 #: Raw encodings accepted for colour images, with their channel count.
 RGB_ENCODINGS = {"rgb8": 3, "bgr8": 3, "rgba8": 4, "bgra8": 4, "mono8": 1}
@@ -78,8 +80,14 @@ def raw_image_array(
     row_bytes = width * channels * dtype.itemsize
     if height <= 0 or width <= 0:
         raise CodecError(f"empty {encoding} image of {width}x{height} pixels")
+    if height > MAX_IMAGE_SIDE or width > MAX_IMAGE_SIDE:
+        raise CodecError(
+            f"{encoding} image of {width}x{height} pixels: more than {MAX_IMAGE_SIDE} per side"
+        )
     if step < row_bytes:
         raise CodecError(f"{encoding} image: step {step} is less than a row of {row_bytes} bytes")
+    if height == 1:
+        step = row_bytes  # a single row has no padding (and a damaged step allocates nothing)
     buf = np.frombuffer(data, dtype=np.uint8)
     # The last row need not carry its padding.
     needed = (height - 1) * step + row_bytes
@@ -224,12 +232,19 @@ def compressed_codec(fmt: str) -> str:
     raise CodecError(f"unsupported CompressedImage format {fmt!r} (supported: jpeg, png)")
 
 
-def rgb_from_compressed(data: bytes | np.ndarray, fmt: str) -> np.ndarray:
-    """A colour CompressedImage (JPEG or PNG) as ``(H, W, 3)`` RGB uint8."""
+def rgb_from_compressed(
+    data: bytes | np.ndarray, fmt: str, where: str = "a CompressedImage"
+) -> np.ndarray:
+    """A colour CompressedImage (JPEG or PNG) as ``(H, W, 3)`` RGB uint8.
+
+    A payload that decodes with the decoder's complaints (a damaged JPEG) is used, and the
+    complaint logged naming ``where``."""
     codec = compressed_codec(fmt)
-    bgr = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_COLOR)
+    bgr, said = decode_image_bytes(bytes(data), cv2.IMREAD_COLOR)
     if bgr is None:
-        raise CodecError(f"the {codec} payload ({len(data)} bytes) does not decode")
+        raise CodecError(f"the {codec} payload ({len(data)} bytes) does not decode ({said})")
+    if said:
+        decoded_with_complaints(where, said)
     # image_transport compresses colour as bgr8; "compressed rgb8" means the channels
     # went into the codec in RGB order, so OpenCV's "BGR" output is already RGB.
     if fmt.lower().rstrip().endswith("compressed rgb8"):
@@ -286,9 +301,13 @@ def depth_from_compressed(
         png = raw[_DEPTH_HEADER.size :]
         if png[:8] != _PNG_MAGIC:
             raise CodecError("compressedDepth payload does not hold a PNG after its header")
-    pixels = cv2.imdecode(np.frombuffer(png, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
-    if pixels is None or pixels.ndim != 2 or pixels.dtype != np.uint16:
+    pixels, said = decode_image_bytes(png, cv2.IMREAD_UNCHANGED)
+    if pixels is None:
+        raise CodecError(f"compressedDepth PNG does not decode ({said})")
+    if pixels.ndim != 2 or pixels.dtype != np.uint16:
         raise CodecError("compressedDepth PNG does not decode to a 16-bit single-channel image")
+    if said:
+        decoded_with_complaints("a compressedDepth PNG", said)
     if encoding != "32FC1":
         return _invalid_to_nan((pixels / units_per_m).astype(np.float32))
     if quant_a is None:

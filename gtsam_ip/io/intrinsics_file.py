@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import math
+import reprlib
 from pathlib import Path
 from typing import Any
 
@@ -24,7 +25,7 @@ import numpy as np
 
 from gtsam_ip.errors import InputError
 from gtsam_ip.io.atomic import write_text_atomic
-from gtsam_ip.types import Intrinsics, distortion_coefficients
+from gtsam_ip.types import MAX_IMAGE_SIDE, Intrinsics, distortion_coefficients
 
 _OURS = ("fx", "fy", "cx", "cy")
 
@@ -42,6 +43,10 @@ def read_json_object(path: str | Path) -> dict[str, Any]:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
         raise InputError(path, f"malformed JSON at line {exc.lineno}: {exc.msg}") from None
+    except RecursionError:
+        raise InputError(path, "malformed JSON: nested too deeply") from None
+    except ValueError as exc:  # e.g. an integer of more digits than Python converts
+        raise InputError(path, f"malformed JSON: {exc}") from None
     if not isinstance(data, dict):
         raise InputError(path, "expected a JSON object at the top level")
     return data
@@ -52,18 +57,33 @@ def is_open3d_intrinsic(data: dict[str, Any]) -> bool:
     return "intrinsic_matrix" in data
 
 
+def _finite(value: Any) -> bool:
+    """A JSON number that is finite as a float (an integer of 400 digits is not)."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return False
+    try:
+        return math.isfinite(float(value))
+    except OverflowError:
+        return False
+
+
 def _number(path: Path, data: dict[str, Any], key: str) -> float:
     value = data.get(key)
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise InputError(path, f"intrinsics key {key!r} must be a finite number, got {value!r}")
+    if not _finite(value):
+        raise InputError(
+            path, f"intrinsics key {key!r} must be a finite number, got {reprlib.repr(value)}"
+        )
     return float(value)
 
 
 def _size(path: Path, data: dict[str, Any], key: str) -> int:
     value = data.get(key)
-    ok = isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
-    if not ok or value != int(value) or value <= 0:
-        raise InputError(path, f"intrinsics key {key!r} must be a positive integer, got {value!r}")
+    if not _finite(value) or value != int(value) or not 0 < value <= MAX_IMAGE_SIDE:
+        raise InputError(
+            path,
+            f"intrinsics key {key!r} must be a positive integer up to {MAX_IMAGE_SIDE}, "
+            f"got {reprlib.repr(value)}",
+        )
     return int(value)
 
 
@@ -91,9 +111,11 @@ def intrinsics_from_dict(data: dict[str, Any], path: str | Path) -> Intrinsics:
         fx, fy, cx, cy = (_number(path, data, k) for k in _OURS)
     if fx <= 0 or fy <= 0:
         raise InputError(path, f"focal lengths must be positive, got fx={fx}, fy={fy}")
-    return Intrinsics(
-        float(fx), float(fy), float(cx), float(cy), width, height, _distortion(path, data)
-    )
+    distortion = _distortion(path, data)
+    try:
+        return Intrinsics(float(fx), float(fy), float(cx), float(cy), width, height, distortion)
+    except ValueError as exc:  # a value beyond Intrinsics' limits
+        raise InputError(path, str(exc)) from None
 
 
 def _distortion(path: Path, data: dict[str, Any]) -> tuple[float, ...] | None:
@@ -107,6 +129,8 @@ def _distortion(path: Path, data: dict[str, Any]) -> tuple[float, ...] | None:
         isinstance(v, int | float) and not isinstance(v, bool) for v in values
     ):
         raise InputError(path, f"'distortion' must be a list of numbers, got {values!r}")
+    if not all(_finite(v) for v in values):
+        raise InputError(path, f"'distortion': coefficients must be finite, got {values!r}")
     try:
         return distortion_coefficients(values, model)
     except ValueError as exc:

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from gtsam_ip.errors import ConfigError, FormatError, InputError
+from gtsam_ip.errors import FormatError, InputError
 from gtsam_ip.io.images import check_image_size, read_depth_image, read_rgb_image
 from gtsam_ip.io.intrinsics_file import load_intrinsics
 from gtsam_ip.io.source import (
@@ -100,10 +100,7 @@ class RedwoodSource(SequenceSource):
         folder = self.path
         if not folder.is_dir():
             raise InputError(folder, "no such folder" if not folder.exists() else "not a folder")
-        if not (options.rate_hz > 0 and math.isfinite(options.rate_hz)):
-            raise ConfigError(f"ReadOptions.rate_hz = {options.rate_hz} must be positive")
-        if options.depth_scale is not None and not options.depth_scale > 0:
-            raise ConfigError(f"ReadOptions.depth_scale = {options.depth_scale} must be positive")
+        # rate_hz and depth_scale are checked when the options are made.
         self._color = _images(folder / "color", COLOR_SUFFIXES)
         self._depth = _images(folder / "depth", DEPTH_SUFFIXES)
         if len(self._color) != len(self._depth):
@@ -173,8 +170,10 @@ class RedwoodSource(SequenceSource):
         """Frame ``index``'s nominal time, ``index / rate_hz`` seconds, in ns."""
         return round(index * 1e9 / self._rate_hz)
 
-    def __getitem__(self, index: int) -> RGBDFrame:
-        index = self._check_index(index)
+    def stamp_ns(self, index: int) -> int:
+        return self.timestamp_ns(index)
+
+    def _read_frame(self, index: int) -> RGBDFrame:
         rgb = read_rgb_image(self._color[index])
         check_image_size(self._color[index], rgb, self._intrinsics)
         depth = read_depth_image(self._depth[index], self._depth_scale)

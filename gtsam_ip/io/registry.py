@@ -6,7 +6,9 @@ load rosbags or OpenCV.
 
 from __future__ import annotations
 
+import errno
 import importlib
+import os
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -81,11 +83,26 @@ def _ros2_storage(folder: Path) -> str | None:
     raise FormatError(folder, "metadata.yaml names a storage other than mcap or sqlite3")
 
 
+def missing_input(path: Path) -> InputError:
+    """The error for an input path that does not exist: saying so, or naming the symbolic
+    link loop or the missing target of a broken link."""
+    if path.is_symlink():
+        try:
+            os.stat(path)
+        except OSError as exc:
+            if exc.errno == errno.ELOOP:
+                return InputError(path, "no such file or folder (a loop of symbolic links)")
+        return InputError(
+            path, f"no such file or folder (a symbolic link to the missing {os.readlink(path)})"
+        )
+    return InputError(path, "no such file or folder")
+
+
 def detect_format(path: str | Path) -> str:
     """The format of an existing sequence at ``path``."""
     path = Path(path)
     if not path.exists():
-        raise InputError(path, "no such file or folder")
+        raise missing_input(path)
     if path.is_file():
         suffix = path.suffix.lower()
         if suffix == ".bag":
@@ -125,7 +142,7 @@ def open_sequence(
     """Open the sequence at ``path`` (format detected unless ``fmt`` is given)."""
     path = Path(path)
     if not path.exists():
-        raise InputError(path, "no such file or folder")
+        raise missing_input(path)
     name = fmt or detect_format(path)
     if name not in FORMATS:
         raise FormatError(path, f"unknown format {name!r} (known: {', '.join(FORMATS)})")

@@ -97,7 +97,10 @@ _DEPTH_ENCODINGS = ("16uc1", "32fc1", "mono16", "compresseddepth")
 # ROS1's tf2_msgs/TFMessage; its md5 is the real one (94810edda583a504dfda3829e70d7eec).
 _TF_MESSAGE_DEF = "geometry_msgs/TransformStamped[] transforms\n"
 
-# What rosbags raises on damaged bags while opening, reading or deserializing.
+# What rosbags raises on damaged bags while opening, reading or deserializing: its own
+# errors, and those of the checks and conversions it leaves to Python (an assertion on an
+# index record's size, a seek past the largest offset, a field that is not a number, a
+# record length of gigabytes read at once: MemoryError).
 _BAG_ERRORS = (
     AnyReaderError,
     Ros1ReaderError,
@@ -107,7 +110,13 @@ _BAG_ERRORS = (
     EOFError,
     OSError,
     IndexError,
+    KeyError,
     UnicodeDecodeError,
+    AssertionError,
+    OverflowError,
+    ValueError,
+    RecursionError,
+    MemoryError,
 )
 
 
@@ -150,6 +159,14 @@ class _FrameEntry:
     depth_stamp_ns: int
 
 
+@dataclass(frozen=True)
+class _Undecodable:
+    """A message that does not deserialize: its bag time stands for its stamp."""
+
+    bag_time_ns: int
+    problem: str
+
+
 def _resolve_bag_path(path: Path) -> Path:
     """The path to hand to AnyReader: a .db3 file or metadata.yaml stands for its folder."""
     if path.is_file() and (path.suffix == ".db3" or path.name == "metadata.yaml"):
@@ -162,8 +179,17 @@ def _ros2_metadata(folder: Path) -> dict[str, Any]:
     try:
         doc = yaml.safe_load((folder / "metadata.yaml").read_text())
         return dict(doc["rosbag2_bagfile_information"])
-    except (OSError, yaml.YAMLError, KeyError, TypeError, ValueError) as err:
-        raise FormatError(folder, f"unreadable metadata.yaml: {err}") from None
+    except RecursionError:
+        raise FormatError(folder, "unreadable metadata.yaml: nested too deeply") from None
+    except (OSError, UnicodeDecodeError, yaml.YAMLError, KeyError, TypeError, ValueError) as err:
+        problem = str(err).splitlines()[0] if str(err) else type(err).__name__
+        raise FormatError(folder, f"unreadable metadata.yaml: {problem}") from None
+
+
+def _problem(err: BaseException) -> str:
+    """An exception as one line (rosbags' messages may span several)."""
+    text = " ".join(str(err).split())
+    return text or type(err).__name__
 
 
 def pair_stamps(a_ns: np.ndarray, b_ns: np.ndarray, tolerance_ns: int) -> list[tuple[int, int]]:
@@ -218,7 +244,7 @@ class BagSource(SequenceSource):
             raise InputError(self._bag_path, f"missing bag file: {err}") from None
         except _BAG_ERRORS as err:
             raise FormatError(
-                self._bag_path, f"not a readable bag (corrupt or truncated?): {err}"
+                self._bag_path, f"not a readable bag (corrupt or truncated?): {_problem(err)}"
             ) from None
         return reader
 
@@ -291,12 +317,20 @@ class BagSource(SequenceSource):
         self._check_stream_kinds(topics)
 
     def _first_message(self, topic: str) -> Any | None:
-        scan = self._scan(self._connections(topic))
+        """The first message on ``topic`` that deserializes (the colour and depth topics may
+        hold undecodable ones: the index counts them), or None."""
+        scan = self._scan(self._connections(topic), tolerate=self._image_topics())
         try:
-            first = next(scan, None)
+            first = next((m for m in scan if not isinstance(m[2], _Undecodable)), None)
         finally:
             scan.close()
         return None if first is None else first[2]
+
+    def _image_topics(self) -> tuple[str, ...]:
+        """The colour and depth topics once chosen: a message there that does not deserialize
+        drops a frame (entered in the drop account), not the bag."""
+        chosen = (getattr(self, "_rgb_topic", None), getattr(self, "_depth_topic", None))
+        return tuple(t for t in chosen if t)
 
     def _check_stream_kinds(self, topics: dict[str, str]) -> None:
         """The RGB topic must hold colour and the depth topic depth: say what a wrong one holds
@@ -353,18 +387,44 @@ class BagSource(SequenceSource):
             return []
         return self._connections(topic)
 
-    def _scan(self, connections: list[Connection]) -> Iterator[tuple[Connection, int, Any]]:
+    def _scan(
+        self, connections: list[Connection], tolerate: tuple[str, ...] = ()
+    ) -> Iterator[tuple[Connection, int, Any]]:
         """Every message on ``connections`` as (connection, bag time, message).
 
-        rosbags' errors on damaged data become a FormatError naming the bag and topic.
+        rosbags' errors on damaged data become a FormatError naming the bag and topic; a
+        message of a topic in ``tolerate`` that does not deserialize comes as an
+        :class:`_Undecodable` instead (the bag's records around it are sound).
         """
         topic = "?"
         try:
-            for connection, bag_time, raw in self._reader.messages(connections):
-                topic = connection.topic
-                yield connection, bag_time, self._reader.deserialize(raw, connection.msgtype)
+            messages = self._reader.messages(connections)
         except _BAG_ERRORS as err:
-            raise self._fail(f"damaged data on {topic} (corrupt or truncated?): {err}") from None
+            raise self._fail(f"damaged data (corrupt or truncated?): {_problem(err)}") from None
+        try:
+            while True:
+                try:
+                    item = next(messages, None)
+                except _BAG_ERRORS as err:
+                    raise self._fail(
+                        f"damaged data on {topic} (corrupt or truncated?): {_problem(err)}"
+                    ) from None
+                if item is None:
+                    return
+                connection, bag_time, raw = item
+                topic = connection.topic
+                try:
+                    msg = self._reader.deserialize(raw, connection.msgtype)
+                except _BAG_ERRORS as err:
+                    if topic in tolerate:
+                        yield connection, bag_time, _Undecodable(bag_time, _problem(err))
+                        continue
+                    raise self._fail(
+                        f"damaged data on {topic} (corrupt or truncated?): {_problem(err)}"
+                    ) from None
+                yield connection, bag_time, msg
+        finally:
+            messages.close()
 
     def _build_index(self) -> None:
         opts = self.options
@@ -400,18 +460,25 @@ class BagSource(SequenceSource):
 
         rgb: list[tuple[int, str, _MessageRef]] = []
         depth: list[tuple[int, _MessageRef]] = []
+        bad_rgb: list[_Undecodable] = []
+        bad_depth: list[_Undecodable] = []
         self._gt_pose: dict[int, np.ndarray] = {}
         self._gt_objects: dict[int, dict[str, np.ndarray]] = {}
         self._gt_mask: dict[int, _MessageRef] = {}
         scene_text: str | None = None
         same_time: dict[tuple[int, int], int] = {}
 
-        for conn, bag_time, msg in self._scan(rgb_conns + depth_conns + gt_conns + tf_conns):
+        scan = self._scan(
+            rgb_conns + depth_conns + gt_conns + tf_conns, tolerate=self._image_topics()
+        )
+        for conn, bag_time, msg in scan:
             key = (id(conn), bag_time)
             ordinal = same_time[key] = same_time.get(key, -1) + 1
             ref = _MessageRef(conn, bag_time, ordinal)
             topic = conn.topic
-            if topic == self._rgb_topic:
+            if isinstance(msg, _Undecodable):
+                (bad_rgb if topic == self._rgb_topic else bad_depth).append(msg)
+            elif topic == self._rgb_topic:
                 rgb.append((_stamp_ns(msg.header.stamp), str(msg.header.frame_id), ref))
             elif topic == self._depth_topic:
                 depth.append((_stamp_ns(msg.header.stamp), ref))
@@ -435,11 +502,17 @@ class BagSource(SequenceSource):
                         static=topic == TF_STATIC_TOPIC,
                     )
 
-        if not rgb:
-            raise self._fail(f"RGB topic {self._rgb_topic} has no messages")
-        if not depth:
-            raise self._fail(f"depth topic {self._depth_topic} has no messages")
-        self._frames = self._pair(rgb, depth)
+        for role, topic, good, bad in (
+            ("RGB", self._rgb_topic, rgb, bad_rgb),
+            ("depth", self._depth_topic, depth, bad_depth),
+        ):
+            if not good:
+                what = f"{len(bad)} messages, none decodable" if bad else "no messages"
+                raise self._fail(
+                    f"{role} topic {topic} has {what}"
+                    + (f" (the first: {bad[0].problem})" if bad else "")
+                )
+        self._frames = self._pair(rgb, depth, bad_rgb, bad_depth)
         self._ground_truth = self._parse_scene(scene_text)
         self._has_camera_gt = GT_CAMERA_POSE_TOPIC in {c.topic for c in gt_conns}
         self._tf_gt: str | None = None
@@ -447,12 +520,25 @@ class BagSource(SequenceSource):
             self._poses_from_tf(tf_tree)
 
     def _pair(
-        self, rgb: list[tuple[int, str, _MessageRef]], depth: list[tuple[int, _MessageRef]]
+        self,
+        rgb: list[tuple[int, str, _MessageRef]],
+        depth: list[tuple[int, _MessageRef]],
+        bad_rgb: list[_Undecodable],
+        bad_depth: list[_Undecodable],
     ) -> list[_FrameEntry]:
+        """Frames: RGB and depth paired by stamp. Undecodable messages take part in the
+        pairing at their bag times, so that the frame each one costs is entered in the drop
+        account once, under its own reason; what stays unpaired is entered too."""
         tolerance_ns = round(self.options.sync_tolerance_s * 1e9)
         rgb_ns = np.array([r[0] for r in rgb], dtype=np.int64)
         depth_ns = np.array([d[0] for d in depth], dtype=np.int64)
-        pairs = pair_stamps(rgb_ns, depth_ns, tolerance_ns)
+        every_pair = pair_stamps(
+            np.concatenate([rgb_ns, [b.bag_time_ns for b in bad_rgb]]).astype(np.int64),
+            np.concatenate([depth_ns, [b.bag_time_ns for b in bad_depth]]).astype(np.int64),
+            tolerance_ns,
+        )
+        pairs = [(i, j) for i, j in every_pair if i < len(rgb) and j < len(depth)]
+        self._account_drops(rgb_ns, depth_ns, bad_rgb, bad_depth, every_pair)
         if not pairs:
             sorted_ns = np.sort(depth_ns)
             at = np.searchsorted(sorted_ns, rgb_ns)
@@ -475,6 +561,45 @@ class BagSource(SequenceSource):
             _FrameEntry(rgb[i][0], rgb[i][1] or "", rgb[i][2], depth[j][1], depth[j][0])
             for i, j in pairs
         ]
+
+    def _account_drops(
+        self,
+        rgb_ns: np.ndarray,
+        depth_ns: np.ndarray,
+        bad_rgb: list[_Undecodable],
+        bad_depth: list[_Undecodable],
+        every_pair: list[tuple[int, int]],
+    ) -> None:
+        """The drop account of the bag: undecodable messages, unpaired ones, and messages
+        the bag's index counts that the scan never met (a damaged record it skipped)."""
+        n_rgb, n_depth = len(rgb_ns), len(depth_ns)
+        paired_rgb = {i for i, _ in every_pair}
+        paired_depth = {j for _, j in every_pair}
+        drops: list[tuple[int, str, str]] = []
+        for bad in bad_rgb:
+            drops.append((bad.bag_time_ns, "rgb_undecodable", bad.problem))
+        for bad in bad_depth:
+            drops.append((bad.bag_time_ns, "depth_undecodable", bad.problem))
+        for i in range(n_rgb):
+            if i not in paired_rgb:
+                drops.append((int(rgb_ns[i]), "rgb_unpaired", self._rgb_topic))
+        for j in range(n_depth):
+            if j not in paired_depth:
+                drops.append((int(depth_ns[j]), "depth_unpaired", self._depth_topic))
+        for stamp, reason, detail in sorted(drops):
+            self._drop(reason, stamp, detail)
+        self._drop_tolerance_s = self.options.sync_tolerance_s
+        listed = []
+        for topic, scanned, reason in (
+            (self._rgb_topic, n_rgb + len(bad_rgb), "rgb_unreadable"),
+            (self._depth_topic, n_depth + len(bad_depth), "depth_unreadable"),
+        ):
+            info = self._reader.topics.get(topic)
+            indexed = int(getattr(info, "msgcount", 0) or 0)
+            for _ in range(max(0, indexed - scanned)):
+                self._drop(reason, None, f"{topic}: the index counts {indexed}, {scanned} read")
+            listed.append(max(indexed, scanned))
+        self._frames_listed = max(listed)
 
     def _tf_connections(self) -> list[Connection]:
         topics = self._reader.topics
@@ -555,7 +680,10 @@ class BagSource(SequenceSource):
                 f"camera_info on {topic}: {exc}; give the intrinsics and --distortion instead, "
                 "or read rectified images"
             ) from None
-        intr = Intrinsics.from_K(K, int(msg.width), int(msg.height), distortion)
+        try:
+            intr = Intrinsics.from_K(K, int(msg.width), int(msg.height), distortion)
+        except ValueError as exc:
+            raise self._fail(f"camera_info on {topic}: {exc}") from None
         if is_openni_default(intr):
             log.warning(
                 "%s: camera_info on %s holds the OpenNI driver's default calibration "
@@ -574,9 +702,12 @@ class BagSource(SequenceSource):
             return
         entry = self._frames[0]
         height, width = self._rgb(self._fetch(entry.rgb), entry.stamp_ns).shape[:2]
-        self._intrinsics = Intrinsics(
-            intr.fx, intr.fy, intr.cx, intr.cy, width, height, intr.distortion
-        )
+        try:
+            self._intrinsics = Intrinsics(
+                intr.fx, intr.fy, intr.cx, intr.cy, width, height, intr.distortion
+            )
+        except ValueError as exc:
+            raise self._fail(f"{self._rgb_topic}: the first image's size: {exc}") from None
 
     def _parse_scene(self, text: str | None) -> SequenceGroundTruth | None:
         if text is None:
@@ -617,7 +748,9 @@ class BagSource(SequenceSource):
             finally:
                 gen.close()
         except _BAG_ERRORS as err:
-            raise self._fail(f"damaged data on {topic} (corrupt or truncated?): {err}") from None
+            raise self._fail(
+                f"damaged data on {topic} (corrupt or truncated?): {_problem(err)}"
+            ) from None
         raise self._fail(f"message on {topic} at bag time {ref.bag_time_ns} ns vanished")
 
     def _decode(self, what: Callable[[], np.ndarray], topic: str, stamp_ns: int) -> np.ndarray:
@@ -628,8 +761,9 @@ class BagSource(SequenceSource):
 
     def _rgb(self, msg: Any, stamp_ns: int) -> np.ndarray:
         if self._rgb_compressed:
+            where = f"{self._bag_path}: {self._rgb_topic} at stamp {stamp_ns * 1e-9:.9f} s"
             return self._decode(
-                lambda: codecs.rgb_from_compressed(msg.data, str(msg.format)),
+                lambda: codecs.rgb_from_compressed(msg.data, str(msg.format), where),
                 self._rgb_topic,
                 stamp_ns,
             )
@@ -693,8 +827,10 @@ class BagSource(SequenceSource):
     def __len__(self) -> int:
         return len(self._frames)
 
-    def __getitem__(self, index: int) -> RGBDFrame:
-        i = self._check_index(index)
+    def stamp_ns(self, index: int) -> int:
+        return self._frames[index].stamp_ns
+
+    def _read_frame(self, i: int) -> RGBDFrame:
         entry = self._frames[i]
         rgb = self._rgb(self._fetch(entry.rgb), entry.stamp_ns)
         depth = self._depth(self._fetch(entry.depth), entry.stamp_ns)

@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from gtsam_ip.errors import ConfigError, FormatError, InputError, OutputError
+from gtsam_ip.errors import FormatError, InputError, OutputError
 from gtsam_ip.io.atomic import atomic_output
 from gtsam_ip.io.cameras import guess_tum_camera
 from gtsam_ip.io.images import (
@@ -37,6 +37,7 @@ from gtsam_ip.io.intrinsics_file import (
     read_json_object,
 )
 from gtsam_ip.io.source import (
+    DEPTH_SCALE_RANGE,
     ReadOptions,
     SequenceSource,
     SequenceWriter,
@@ -117,13 +118,6 @@ def _read_mesh(path: Path) -> tuple[np.ndarray, np.ndarray]:
 # --------------------------------------------------------------------------- reader
 
 
-def _check_options(options: ReadOptions) -> None:
-    if not options.sync_tolerance_s >= 0:
-        raise ConfigError(f"ReadOptions.sync_tolerance_s = {options.sync_tolerance_s} is negative")
-    if options.depth_scale is not None and not options.depth_scale > 0:
-        raise ConfigError(f"ReadOptions.depth_scale = {options.depth_scale} must be positive")
-
-
 def _resolve_intrinsics(folder: Path, options: ReadOptions) -> tuple[Intrinsics, str]:
     """Intrinsics from the options, else the folder's camera file; and where they came from.
 
@@ -169,8 +163,7 @@ class TumSource(SequenceSource):
 
     def __init__(self, path: str | Path, options: ReadOptions | None = None):
         super().__init__(Path(path))
-        options = options or ReadOptions()
-        _check_options(options)
+        options = options or ReadOptions()  # its values are checked when it is made
         folder = self.path
         if not folder.is_dir():
             raise InputError(folder, "no such folder" if not folder.exists() else "not a folder")
@@ -194,6 +187,17 @@ class TumSource(SequenceSource):
                 len(rgb_rows),
                 options.sync_tolerance_s,
             )
+        # The drop account: every listed image without a partner.
+        self._frames_listed = max(len(rgb_rows), len(depth_rows))
+        self._drop_tolerance_s = options.sync_tolerance_s
+        paired_rgb, paired_depth = {i for i, _ in pairs}, {j for _, j in pairs}
+        for listing, rows, paired, reason in (
+            ("rgb.txt", rgb_rows, paired_rgb, "rgb_unpaired"),
+            ("depth.txt", depth_rows, paired_depth, "depth_unpaired"),
+        ):
+            for k, row in enumerate(rows):
+                if k not in paired:
+                    self._drop(reason, row.stamp_ns, f"{listing} line {row.line}")
         self._rgb_files = [folder / rgb_rows[i].fields[1] for i, _ in pairs]
         self._depth_files = [folder / depth_rows[j].fields[1] for _, j in pairs]
         self._stamps_ns = [rgb_rows[i].stamp_ns for i, _ in pairs]
@@ -228,8 +232,13 @@ class TumSource(SequenceSource):
                 doc = read_json_object(folder / name)
                 if "depth_scale" in doc:
                     scale = doc["depth_scale"]
-                    if isinstance(scale, bool) or not isinstance(scale, int | float) or scale <= 0:
-                        raise InputError(folder / name, f"bad depth_scale {scale!r}")
+                    lo, hi = DEPTH_SCALE_RANGE
+                    number = isinstance(scale, int | float) and not isinstance(scale, bool)
+                    if not number or not lo <= scale <= hi:  # NaN fails the comparisons
+                        raise InputError(
+                            folder / name,
+                            f"bad depth_scale {scale!r} (units per metre, {lo:g} to {hi:g})",
+                        )
                 return doc
         return {}
 
@@ -289,8 +298,10 @@ class TumSource(SequenceSource):
             return None
         return sum(T is not None for T in self._T_world_cam)
 
-    def __getitem__(self, index: int) -> RGBDFrame:
-        index = self._check_index(index)
+    def stamp_ns(self, index: int) -> int:
+        return self._stamps_ns[index]
+
+    def _read_frame(self, index: int) -> RGBDFrame:
         rgb_file, depth_file = self._rgb_files[index], self._depth_files[index]
         rgb = read_rgb_image(rgb_file)
         check_image_size(rgb_file, rgb, self._intrinsics)
@@ -364,7 +375,7 @@ def _read_scene(gt_dir: Path) -> tuple[SequenceGroundTruth | None, list[Path | N
             entry.pop("mesh", None)
         try:
             objects.append(ObjectInfo.from_dict(entry))
-        except (TypeError, ValueError, AttributeError, KeyError) as exc:
+        except (TypeError, ValueError, AttributeError, KeyError, OverflowError) as exc:
             raise FormatError(scene_file, f"objects[{k}]: malformed ({exc})") from None
         if mesh_file is not None:
             if not (gt_dir / str(mesh_file)).is_file():

@@ -23,6 +23,8 @@ from gtsam_ip.io.atomic import atomic_output
 
 #: Nanoseconds per second.
 NS_PER_S = 10**9
+#: Timestamps are int64 nanoseconds (as in ROS): at most this many seconds from 1970 (2262).
+MAX_TIMESTAMP_S = Decimal(2**63 - 1) / NS_PER_S
 
 
 # --------------------------------------------------------------------------- timestamps
@@ -39,6 +41,9 @@ def parse_timestamp_ns(text: str) -> int:
         raise ValueError(f"not a number: {text!r}") from None
     if not value.is_finite():
         raise ValueError(f"not a finite number: {text!r}")
+    # Before any arithmetic: 1e999999999 would overflow the decimal context, 1e30 int64.
+    if value.copy_abs() > MAX_TIMESTAMP_S:  # copy_abs: no rounding, no overflow
+        raise ValueError(f"beyond the int64 nanosecond range (year 2262): {text!r}")
     return int((value * NS_PER_S).to_integral_value())
 
 

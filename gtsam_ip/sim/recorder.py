@@ -20,7 +20,6 @@ time for push scenes and 15 Hz for trajectories.
 from __future__ import annotations
 
 import logging
-import math
 from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -29,7 +28,6 @@ import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from gtsam_ip.errors import ConfigError
-from gtsam_ip.geometry import pose_delta
 from gtsam_ip.sim.actuators import FetchArm
 from gtsam_ip.sim.noise import NoiseConfig
 from gtsam_ip.sim.scene import (
@@ -52,21 +50,13 @@ def trajectory_poses(spec: TrajectorySpec) -> list[np.ndarray]:
     """T_world_cam of every frame of a camera trajectory (first waypoint first)."""
     waypoints = [w.T_world_cam() for w in spec.waypoints]
     poses = [waypoints[0]]
-    for i, (a, b) in enumerate(zip(waypoints[:-1], waypoints[1:], strict=True)):
-        if spec.frames_per_segment is not None:
-            n = spec.frames_per_segment[i]
-        else:
-            dt, dr = pose_delta(a, b)
-            n_t = dt / spec.max_step_m if spec.max_step_m else 0.0
-            n_r = math.degrees(dr) / spec.max_step_deg if spec.max_step_deg else 0.0
-            n = max(1, math.ceil(max(n_t, n_r) - 1e-9))
+    for a, b, n in zip(waypoints[:-1], waypoints[1:], spec.segment_frames(), strict=True):
         slerp = Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([a[:3, :3], b[:3, :3]])))
-        for k in range(1, n + 1):
-            s = k / n
-            T = np.eye(4)
-            T[:3, :3] = slerp([s]).as_matrix()[0]
-            T[:3, 3] = (1 - s) * a[:3, 3] + s * b[:3, 3]
-            poses.append(T)
+        s = np.arange(1, n + 1) / n
+        T = np.tile(np.eye(4), (n, 1, 1))
+        T[:, :3, :3] = slerp(s).as_matrix()
+        T[:, :3, 3] = (1 - s)[:, None] * a[:3, 3] + s[:, None] * b[:3, 3]
+        poses.extend(T)
     return poses
 
 

@@ -29,7 +29,7 @@ import numpy as np
 
 from gtsam_ip.config import load_strict_yaml
 from gtsam_ip.errors import ConfigError, SceneError
-from gtsam_ip.geometry import T_from_xyz_rpy, make_T
+from gtsam_ip.geometry import T_from_xyz_rpy, make_T, pose_delta
 from gtsam_ip.types import FETCH_HEAD_CAMERA, Intrinsics
 
 #: Prefix of asset paths inside the pybullet_data package (``pybullet_data:duck.obj``).
@@ -57,6 +57,11 @@ _MAX_MASS = 100.0
 _MAX_FRICTION = 10.0
 _MAX_ROOM_SIZE = 30.0
 _MAX_ROOM_HEIGHT = 10.0
+#: The most camera poses a trajectory may have (its segments' frames in all): a recording
+#: ping-pongs along the poses, so longer recordings need no more of them. A scene asking for
+#: more (``frames_per_segment`` in the billions, ``max_step_m`` of a nanometre) is refused
+#: when it is loaded, before any pose is built.
+MAX_TRAJECTORY_POSES = 100_000
 #: The room's top (walls, ceiling) must clear every object's top by this much (the finger
 #: travels above the objects).
 _ROOM_CLEARANCE = 0.1
@@ -377,6 +382,27 @@ class TrajectorySpec:
     frames_per_segment: tuple[int, ...] | None = None
     max_step_m: float | None = None
     max_step_deg: float | None = None
+
+    def segment_frames(self) -> list[int]:
+        """The frames of each segment (the last of them on the segment's end), counted
+        without building a pose."""
+        if self.frames_per_segment is not None:
+            return list(self.frames_per_segment)
+        waypoints = [w.T_world_cam() for w in self.waypoints]
+        counts = []
+        for a, b in zip(waypoints[:-1], waypoints[1:], strict=True):
+            dt, dr = pose_delta(a, b)
+            n_t = dt / self.max_step_m if self.max_step_m else 0.0
+            n_r = math.degrees(dr) / self.max_step_deg if self.max_step_deg else 0.0
+            n = max(n_t, n_r)
+            # Counts beyond any bound stay floats (no billion-digit integers).
+            counts.append(max(1, math.ceil(n - 1e-9)) if n < 1e15 else int(1e15))
+        return counts
+
+    def num_poses(self) -> int:
+        """The camera poses of the trajectory: the first waypoint plus every segment's
+        frames."""
+        return 1 + sum(self.segment_frames())
 
     def to_dict(self) -> dict[str, Any]:
         d: dict[str, Any] = {"waypoints": [w.to_dict() for w in self.waypoints]}
@@ -945,7 +971,17 @@ def _parse_trajectory(f: _Fields) -> TrajectorySpec:
     if (frames is None) == (step_m is None and step_deg is None):
         raise f.error("", "give either frames_per_segment or max_step_m / max_step_deg")
     f.done()
-    return TrajectorySpec(waypoints, frames, step_m, step_deg)
+    spec = TrajectorySpec(waypoints, frames, step_m, step_deg)
+    n = spec.num_poses()
+    if n > MAX_TRAJECTORY_POSES:
+        key = "frames_per_segment" if frames is not None else "max_step_m / max_step_deg"
+        raise f.error(
+            key,
+            f"the trajectory would have {n:,} camera poses, more than the limit of "
+            f"{MAX_TRAJECTORY_POSES:,} (a recording ping-pongs along them, so no more are "
+            "needed): give fewer frames per segment or larger steps",
+        )
+    return spec
 
 
 def _parse_push(f: _Fields, pusher: str, names: dict[str, int]) -> PushSpec | ObjectPushSpec:

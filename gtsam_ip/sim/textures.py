@@ -54,6 +54,9 @@ def image_texture(
     its own size rounded up to multiples of ``side_multiple`` (see meshes.texture_side)."""
     import cv2
 
+    from gtsam_ip.io.images import check_image_header
+
+    check_image_header(path, SceneError)  # before cv2 allocates what a header claims
     bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
     if bgr is None:
         raise SceneError(path, "cannot read the image (missing, or not an image file)")

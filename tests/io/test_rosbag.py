@@ -12,6 +12,7 @@ import subprocess
 import sys
 from collections.abc import Iterator
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -616,7 +617,8 @@ def test_camera_info_size_mismatch(tmp_path):
 @pytest.mark.parametrize(
     ("info", "outcome"),
     [
-        (Intrinsics(0.0, 0.0, 0.0, 0.0, W, H), "no valid K"),
+        # An uncalibrated camera's all-zero K (no Intrinsics can hold it: it is refused).
+        (SimpleNamespace(K=np.zeros((3, 3)), width=W, height=H), "no valid K"),
         (Intrinsics(60.0, 61.0, 31.5, 23.25, 0, 0), SMALL),  # size left at 0 by the driver
     ],
 )

@@ -361,3 +361,50 @@ def test_shipped_scene_set():
     } <= names
     arm = [load_scene(p) for p in SHIPPED if load_scene(p).pusher == "arm"]
     assert len(arm) >= 2 and all(len(s.objects) >= 2 and s.pushes for s in arm)
+
+
+@pytest.mark.parametrize(
+    "timing, key",
+    [
+        ({"frames_per_segment": [10_000_000_000]}, "camera_trajectory.frames_per_segment"),
+        ({"max_step_m": 1e-12}, "camera_trajectory.max_step_m / max_step_deg"),
+    ],
+)
+def test_a_trajectory_of_too_many_poses_is_refused_before_building_them(tmp_path, timing, key):
+    from gtsam_ip.sim.scene import MAX_TRAJECTORY_POSES
+
+    data = base_scene()
+    data.pop("robot")
+    data["pushes"] = []
+    data["camera_trajectory"] = {
+        "waypoints": [
+            {"position": [-0.8, 0.2, 0.5], "look_at": [0, 0, 0.05]},
+            {"position": [-0.8, -0.2, 0.5], "look_at": [0, 0, 0.05]},
+        ],
+        **timing,
+    }
+    expect_error(tmp_path, data, key, f"more than the limit of {MAX_TRAJECTORY_POSES:,}")
+    # At the limit it loads, and the count comes without building a pose.
+    data["camera_trajectory"] = {
+        "waypoints": data["camera_trajectory"]["waypoints"],
+        "frames_per_segment": [MAX_TRAJECTORY_POSES - 1],
+    }
+    scene = load_scene(write(tmp_path, data))
+    assert scene.camera_trajectory.num_poses() == MAX_TRAJECTORY_POSES
+
+
+def test_a_texture_whose_header_claims_a_huge_image_is_refused_before_decoding(tmp_path):
+    import struct
+    import zlib
+
+    from gtsam_ip.sim.textures import image_texture
+
+    def chunk(kind: bytes, body: bytes) -> bytes:
+        crc = zlib.crc32(kind + body) & 0xFFFFFFFF
+        return struct.pack(">I", len(body)) + kind + body + struct.pack(">I", crc)
+
+    header = struct.pack(">IIBBBBB", 60000, 60000, 8, 2, 0, 0, 0)
+    path = tmp_path / "huge.png"
+    path.write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", header) + chunk(b"IEND", b""))
+    with pytest.raises(SceneError, match=r"huge.png: the image claims 60000 x 60000 pixels"):
+        image_texture(path)
