@@ -231,10 +231,11 @@ class Pipeline:
             self._event(meas, "contamination_skip", **c.to_dict())
         foreign = _foreign_points(regs)
         dense_frame = None
+        rescued: dict[str, np.ndarray] = {}  # map -> T_map_cam from the dense step alone
         if cfg.registration.dense_refine and meas.frame is not None:
             # 1b. Each map's sparse pose refined against its previous frame (dense.py).
             t_dense = time.perf_counter()
-            dense_frame = self._refine_dense(meas, regs)
+            dense_frame, rescued = self._refine_dense(meas, regs)
             report.timing_ms["dense"] = (time.perf_counter() - t_dense) * 1e3
             t += time.perf_counter() - t_dense  # "mapping" is the rest
 
@@ -252,6 +253,15 @@ class Pipeline:
                 classes=classes[k].to_dict(),
             )
             if not r.success:
+                if k in rescued:
+                    # Tracked on the dense step alone: recorded, never a keyframe or a split.
+                    track.T_map_cam_last = rescued[k]
+                    track.map.record_frame(meas.frame_index, meas.timestamp_ns, rescued[k])
+                    report.maps[k] = MapFrameReport(
+                        True, f"dense only ({r.reason})", 0, classes=classes[k].to_dict()
+                    )
+                    self._event(meas, "tracking_dense_only", map=k, reason=r.reason)
+                    continue
                 self._event(meas, "tracking_lost", map=k, reason=r.reason)
                 continue
             track.T_map_cam_last = r.T_map_cam
@@ -335,7 +345,7 @@ class Pipeline:
         report.timing_ms["mapping"] = (time.perf_counter() - t) * 1e3
         after = self._after_management(classes, novel, children)
         if dense_frame is not None:
-            self._update_dense_references(meas, dense_frame, after)
+            self._update_dense_references(meas, dense_frame, after, set(rescued))
         self._remember_segments(meas, after)
         self._fill_summary(report)
 
@@ -354,24 +364,42 @@ class Pipeline:
         others = set().union(*(c.registered for j, c in classes.items() if j != k))
         return ~np.isin(labels, list(others | set(classes[k].matched)))
 
+    def _depth_sigma(self, z: np.ndarray) -> np.ndarray:
+        """The sensor's depth noise (the front end's model) for the dense stage."""
+        return self.config.frontend.depth_sigma_m(z)
+
+    def _dense_image(self, frame: RGBDFrame) -> DenseImage:
+        cfg = self.config.registration
+        return dense_image(
+            frame,
+            cfg.dense_stride,
+            cfg.dense_depth_edge_m,
+            self._depth_sigma,
+            cfg.dense_depth_edge_sigmas,
+        )
+
     def _dense_guesses(self, frame: RGBDFrame) -> tuple[DenseImage, dict[str, np.ndarray]]:
         """The frame's dense image and, for every map with a reference and a previous dense
         step, its alignment (``T_cur_ref``) from the constant-velocity guess."""
         cfg = self.config.registration
-        img = dense_image(frame, cfg.dense_stride, cfg.dense_depth_edge_m)
+        img = self._dense_image(frame)
         out = {}
         for track in self.maps.active():
             ref = track.dense_ref
             if ref is None or ref.step is None or ref.sparse_weight > cfg.dense_skip_weight:
                 continue
-            T = dense_align(ref.image, img, inv_T(ref.step), cfg)  # noqa: N806
+            T = dense_align(ref.image, img, inv_T(ref.step), cfg, self._depth_sigma)  # noqa: N806
             if T is not None:
                 out[track.id] = T
         return img, out
 
-    def _refine_dense(self, meas: FrameMeasurements, regs: dict[str, FrameRegistration]):
+    def _refine_dense(
+        self, meas: FrameMeasurements, regs: dict[str, FrameRegistration]
+    ) -> tuple[DenseImage, dict[str, np.ndarray]]:
         """Fuse each registered map's sparse pose with its dense step (the module docstring
-        of :mod:`gtsam_ip.registration.dense`); returns the frame's dense image.
+        of :mod:`gtsam_ip.registration.dense`); returns the frame's dense image and the
+        poses of the maps rescued by the dense step alone (``dense_rescue``: the static map,
+        whose sparse registration failed, from the constant-velocity guess's alignment).
 
         The alignment ran beside SIFT from the constant-velocity guess; when it disagrees
         with the sparse relative motion beyond the correction gate (a push, a jerk), it runs
@@ -382,11 +410,20 @@ class Pipeline:
         if isinstance(meas.beside_sift, tuple):
             img, guessed = meas.beside_sift
         else:
-            img, guessed = dense_image(meas.frame, cfg.dense_stride, cfg.dense_depth_edge_m), {}
+            img, guessed = self._dense_image(meas.frame), {}
+        rescued: dict[str, np.ndarray] = {}
         for k, fr in regs.items():
             track, r = self.maps[k], fr.result
             ref = track.dense_ref
-            if not r.success or ref is None:
+            if ref is None:
+                continue
+            if not r.success:
+                T_cur_ref = guessed.get(k)  # noqa: N806
+                if cfg.dense_rescue and track.map.static and T_cur_ref is not None:
+                    T_ref_cur = inv_T(T_cur_ref)  # noqa: N806
+                    rescued[k] = ref.T_map_cam @ T_ref_cur
+                    track.dense_links[meas.frame_index] = (ref.frame_index, T_ref_cur, np.inf)
+                    track.sparse_weight = 0.0
                 continue
             sigma = sparse_sigma_m(r.diagnostics.get("inlier_rmse_m"), len(r.inlier_points))
             track.sparse_weight = fusion_weight(sigma, cfg.dense_sigma_m)
@@ -395,23 +432,28 @@ class Pipeline:
             T_sparse = inv_T(r.T_map_cam) @ ref.T_map_cam  # noqa: N806 - T_cur_ref
             T_cur_ref = guessed.get(k)  # noqa: N806
             if T_cur_ref is None or not _agree(T_cur_ref, T_sparse, cfg):
-                T_cur_ref = dense_align(ref.image, img, T_sparse, cfg)  # noqa: N806
+                T_cur_ref = dense_align(ref.image, img, T_sparse, cfg, self._depth_sigma)  # noqa: N806
             if T_cur_ref is None:
                 continue
             T_ref_cur = inv_T(T_cur_ref)  # noqa: N806
             fused = fuse(ref.T_map_cam @ T_ref_cur, r.T_map_cam, sigma, cfg.dense_sigma_m)
             track.dense_links[meas.frame_index] = (ref.frame_index, T_ref_cur, sigma)
             fr.result = dataclasses.replace(r, T_map_cam=fused)
-        return img
+        return img, rescued
 
     def _update_dense_references(
-        self, meas: FrameMeasurements, img: DenseImage, after: dict[str, SegmentClasses]
+        self,
+        meas: FrameMeasurements,
+        img: DenseImage,
+        after: dict[str, SegmentClasses],
+        rescued: set[str],
     ) -> None:
-        """Every map that took part in this frame keeps it as its next dense reference."""
+        """Every map that took part in this frame (or was tracked on the dense step alone)
+        keeps it as its next dense reference."""
         for k, c in after.items():
             track = self.maps[k]
             T = track.map.frame_pose(meas.frame_index)  # noqa: N806
-            if not track.active or T is None or not c.registered:
+            if not track.active or T is None or not (c.registered or k in rescued):
                 continue
             mask = self._dense_mask(meas, img, k, after)
             old = track.dense_ref

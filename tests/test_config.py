@@ -440,3 +440,13 @@ def test_a_config_with_a_duplicate_key_is_refused(tmp_path):
     path.write_text("registration:\n  ratio: 0.7\nregistration:\n  ratio: 0.9\n")
     with pytest.raises(ConfigError, match=r"dup.yaml: duplicate key 'registration' at line 3"):
         load_config(path)
+
+
+def test_the_shipped_configuration_presets_load():
+    presets = sorted((ROOT / "datasets" / "configs").glob("*.yaml"))
+    assert presets, "datasets/configs/ holds no preset"
+    far = load_config(ROOT / "datasets" / "configs" / "far_scenes.yaml")
+    assert far.registration.dense_method == "point_to_plane"
+    assert far.registration.dense_sigma_m < PipelineConfig().registration.dense_sigma_m
+    for path in presets:
+        load_config(path)  # strict: an unknown or out-of-range key raises

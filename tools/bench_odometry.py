@@ -8,8 +8,10 @@ Runs both on the same frames of a sequence with ground-truth camera poses and pr
 the relative pose error between consecutive frames (median translation and
 rotation) and the time per frame of each, with the ratios. open3d's odometry is
 ``compute_rgbd_odometry`` with ``RGBDOdometryJacobianFromHybridTerm`` and default
-options, chained frame to frame. Nothing is asserted; results belong in
-docs/benchmarks.md with this command.
+options, chained frame to frame. When gtsam-ip leaves frames without a pose, a third row
+gives open3d's error on the pairs gtsam-ip has (the fair comparison: the frames a method
+drops are the hard ones), and the ratios are printed on those pairs too. Nothing is
+asserted; results belong in docs/benchmarks.md with this command.
 """
 
 from __future__ import annotations
@@ -99,21 +101,26 @@ def main() -> None:
 
     o3d_poses, o3d_times = open3d_odometry(frames)
     theirs = relative_pose_error(o3d_poses, gt).summary()
+    # open3d on the frames gtsam-ip registered: the same pairs, where some were not.
+    same = relative_pose_error({i: T for i, T in o3d_poses.items() if i in est}, gt).summary()
 
     print(
         f"sequence {args.sequence}: {n} frames, {result.frames_registered} registered by "
         f"gtsam-ip, {len(o3d_poses)} tracked by open3d"
     )
     print(
-        f"{'method':<22} {'RPE t med mm':>12} {'RPE r med deg':>13} {'t rmse mm':>10} "
+        f"{'method':<24} {'RPE t med mm':>12} {'RPE r med deg':>13} {'t rmse mm':>10} "
         f"{'ms/frame med':>12}"
     )
-    for name, s, t in [
+    rows = [
         ("gtsam-ip (sparse SLAM)", ours, times),
         ("open3d hybrid odometry", theirs, o3d_times),
-    ]:
+    ]
+    if len(est) < len(o3d_poses):
+        rows.append(("open3d, gtsam-ip's pairs", same, o3d_times))
+    for name, s, t in rows:
         print(
-            f"{name:<22} {s.get('trans_median_mm', float('nan')):12.3f} "
+            f"{name:<24} {s.get('trans_median_mm', float('nan')):12.3f} "
             f"{s.get('rot_median_deg', float('nan')):13.4f} "
             f"{s.get('trans_rmse_mm', float('nan')):10.3f} {np.median(t):12.1f}"
         )
@@ -123,6 +130,12 @@ def main() -> None:
         f"{ours['rot_median_deg'] / theirs['rot_median_deg']:.2f}, time per frame "
         f"{np.median(times) / np.median(o3d_times):.2f}"
     )
+    if len(est) < len(o3d_poses):
+        print(
+            f"ratios on gtsam-ip's pairs: translation error "
+            f"{ours['trans_median_mm'] / same['trans_median_mm']:.2f}, rotation error "
+            f"{ours['rot_median_deg'] / same['rot_median_deg']:.2f}"
+        )
 
 
 if __name__ == "__main__":

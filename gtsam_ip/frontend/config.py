@@ -119,14 +119,20 @@ class FrontendConfig(ConfigSection):
         1.0,
         doc="Neighbouring pixels closer than this in 3D join one cluster, or, if more, "
         "cluster_spacing_factor times their spacing on the surface plus cluster_noise_sigmas "
-        "depth-noise sigmas at their depth (so that surfaces stay whole from 0.5 m to 4 m: "
-        "at 1 m the 2 cm hold; at 3 m a 2 x 2 px stride spaces cells 2.2 cm apart).",
+        "depth-noise sigmas at their depth (so that far surfaces stay whole: at 1 m the 2 cm "
+        "hold; at 3 m a 2 x 2 px stride spaces cells 2.2 cm apart).",
     )
     cluster_spacing_factor: float = bounded(
-        2.0, 0.0, 100.0, doc="... the factor on the cells' spacing (z x stride / fx)."
+        0.0,
+        0.0,
+        100.0,
+        doc="... the factor on the cells' spacing (z x stride / fx); 0 (default) keeps the "
+        "fixed distance. 2 (with cluster_noise_sigmas 3) is part of the far-scene setting: "
+        "on a room at 2-3 m 1.30 mm / 0.040 deg frame to frame against 1.37 / 0.049; on "
+        "TUM fr1_rpy 4.89 / 0.269 against 4.70 / 0.291 at +6-13 ms per frame (docs/design.md).",
     )
     cluster_noise_sigmas: float = bounded(
-        3.0, 0.0, 100.0, doc="... and the factor on the depth noise sigma."
+        0.0, 0.0, 100.0, doc="... and the factor on the depth noise sigma (default 0)."
     )
     min_cluster_pixels: int = bounded(
         100, 0, 10_000_000, doc="Clusters of fewer full-resolution pixels are dropped (label -1)."

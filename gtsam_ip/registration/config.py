@@ -177,6 +177,16 @@ class RegistrationConfig(ConfigSection):
         "uncertainties (docs/design.md). On the real TUM piece it halves the frame-to-frame "
         "error; on the simulator, where the sparse fit is tight, it changes little.",
     )
+    dense_rescue: bool = bounded(
+        False,
+        doc="When the sparse registration of the static map fails (motion blur, too few "
+        "matches), keep tracking on the dense alignment from the constant-velocity guess "
+        "alone: the frame is recorded (no keyframe, no split) and the next one registers "
+        "from it. Measured on the real TUM piece: all 40 frames get a pose (3 blurred ones "
+        "had none), 4.71 mm / 0.307 deg over all 39 pairs, but the keyframes that follow "
+        "differ and a false split of the static scene appears 11 frames later; off until "
+        "the split test is robust to it.",
+    )
     dense_stride: int = bounded(
         2,
         choices=(1, 2, 4),
@@ -187,7 +197,9 @@ class RegistrationConfig(ConfigSection):
         "hybrid",
         choices=("hybrid", "point_to_plane", "intensity"),
         doc="Terms of the dense alignment (open3d's tensor odometry methods): photometric and "
-        "depth ('hybrid'), depth only ('point_to_plane') or photometric only.",
+        "depth ('hybrid'), depth only ('point_to_plane') or photometric only. Measured "
+        "(docs/design.md): hybrid is best on real Kinect frames at 1-2 m; on a simulated "
+        "room seen at 2-3 m point_to_plane with dense_sigma_m 3e-5 is 4x better.",
     )
     dense_levels: int = bounded(1, 1, 4, doc="Pyramid levels of the dense alignment.")
     dense_iterations: int = bounded(
@@ -208,6 +220,26 @@ class RegistrationConfig(ConfigSection):
         1.0,
         doc="Dense alignment: a downscaled pixel whose block's depths span more than this (m) "
         "sits on a depth edge and gets no depth.",
+    )
+    dense_depth_edge_sigmas: float = bounded(
+        0.0,
+        0.0,
+        100.0,
+        doc="... or this many sigmas of the front end's depth noise model at the block's "
+        "depth, if more (Kinect-class noise, 6 sigma: 8 cm at 3 m). Beyond ~2.5 m a block "
+        "of 4 noisy depths spans over 3 cm in most blocks, so the fixed bound alone drops "
+        "most far depth: 6 is part of the far-scene setting (docs/design.md); 0 (default) "
+        "measured better on the TUM frames.",
+    )
+    dense_depth_huber_sigmas: float = bounded(
+        0.0,
+        0.0,
+        100.0,
+        doc="Huber width of the dense depth residuals in sigmas of the depth noise at the "
+        "reference's median depth (at most dense_depth_outlier_m); 0 (default): 0.7 x "
+        "dense_depth_outlier_m. Measured on TUM fr1_rpy, 2 sigma (5.5 mm there): 5.17 mm / "
+        "0.267 deg against 4.86 / 0.269 with the fixed width (both with "
+        "dense_depth_edge_sigmas 6).",
     )
     dense_min_pixels: int = bounded(
         300, 1, 10_000_000, doc="Dense alignment needs this many pixels with depth in each image."

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import functools
 import logging
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -34,6 +35,9 @@ from gtsam_ip.registration.config import RegistrationConfig
 from gtsam_ip.types import Intrinsics, RGBDFrame
 
 log = logging.getLogger(__name__)
+
+#: The sensor's axial depth noise (m) at depth z (m), element-wise on arrays.
+DepthSigma = Callable[[np.ndarray], np.ndarray]
 
 
 @dataclass
@@ -76,11 +80,18 @@ def _downscaled_K(k: Intrinsics, stride: int) -> np.ndarray:  # noqa: N802
     )
 
 
-def dense_image(frame: RGBDFrame, stride: int, depth_edge_m: float) -> DenseImage:
+def dense_image(
+    frame: RGBDFrame,
+    stride: int,
+    depth_edge_m: float,
+    depth_sigma: DepthSigma | None = None,
+    edge_sigmas: float = 0.0,
+) -> DenseImage:
     """The frame averaged over ``stride`` x ``stride`` blocks (colour by area, depth by the
-    mean of the block's valid depths, dropped where they span more than ``depth_edge_m``: a
-    depth edge, where no depth in between is invented), then undistorted when its camera
-    distorts (colour bilinear, depth nearest)."""
+    mean of the block's valid depths, dropped where they span more than ``depth_edge_m``, or
+    ``edge_sigmas`` depth-noise sigmas at their depth if more: a depth edge, where no depth
+    in between is invented), then undistorted when its camera distorts (colour bilinear,
+    depth nearest). ``depth_sigma(z)`` is the sensor's axial noise (m) at depth ``z``."""
     import cv2
 
     k = frame.intrinsics
@@ -106,7 +117,10 @@ def dense_image(frame: RGBDFrame, stride: int, depth_edge_m: float) -> DenseImag
             low = np.fmin(low, sub)
         with np.errstate(invalid="ignore", divide="ignore"):
             mean = total / count
-        small_depth = np.where((count > 0) & (high - low <= depth_edge_m), mean, 0.0)
+        edge = depth_edge_m
+        if depth_sigma is not None and edge_sigmas > 0:
+            edge = np.fmax(depth_edge_m, edge_sigmas * depth_sigma(np.nan_to_num(mean)))
+        small_depth = np.where((count > 0) & (high - low <= edge), mean, 0.0)
         small_rgb = cv2.resize(
             rgb[:h, :w], (w // stride, h // stride), interpolation=cv2.INTER_AREA
         )
@@ -141,10 +155,14 @@ def align(
     cur: DenseImage,
     T_cur_ref_init: np.ndarray,  # noqa: N803
     config: RegistrationConfig,
+    depth_sigma: DepthSigma | None = None,
 ) -> np.ndarray | None:
     """``T_cur_ref`` (points of the reference frame into the current frame) by open3d's
     tensor RGB-D odometry from ``T_cur_ref_init``; None when it fails or moves implausibly
-    far from the initial guess (more than ``dense_max_correction_m`` / ``_rad``)."""
+    far from the initial guess (more than ``dense_max_correction_m`` / ``_rad``).
+
+    The depth residuals' Huber width is :func:`depth_huber_m`: the sensor's noise at the
+    reference's median depth when ``depth_sigma`` is given."""
     import open3d as o3d
 
     odo = o3d.t.pipelines.odometry
@@ -163,7 +181,7 @@ def align(
     ]
     params = odo.OdometryLossParams(
         depth_outlier_trunc=config.dense_depth_outlier_m,
-        depth_huber_delta=min(config.dense_depth_outlier_m * 0.7, 0.05),
+        depth_huber_delta=depth_huber_m(ref, config, depth_sigma),
         intensity_huber_delta=0.1,
     )
     threads = o3d.utility.get_max_threads()
@@ -196,6 +214,22 @@ def align(
     ):
         return None
     return T
+
+
+def depth_huber_m(
+    ref: DenseImage, config: RegistrationConfig, depth_sigma: DepthSigma | None
+) -> float:
+    """The Huber width (m) of the dense alignment's depth residuals:
+    ``dense_depth_huber_sigmas`` noise sigmas at the reference's median depth (2 sigma: 5.5
+    mm at 1.3 m, 21 mm at 2.6 m), at most ``dense_depth_outlier_m``; without a noise model
+    (or with 0 sigmas) 0.7 x ``dense_depth_outlier_m``."""
+    if depth_sigma is None or config.dense_depth_huber_sigmas <= 0:
+        return config.dense_depth_outlier_m * 0.7
+    valid = ref.depth[ref.depth > 0]
+    if valid.size == 0:
+        return config.dense_depth_outlier_m * 0.7
+    sigma = float(depth_sigma(np.asarray(np.median(valid))))
+    return float(min(config.dense_depth_huber_sigmas * sigma, config.dense_depth_outlier_m))
 
 
 def sparse_sigma_m(inlier_rmse_m: float | None, num_inliers: int) -> float:

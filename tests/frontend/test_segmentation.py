@@ -123,3 +123,27 @@ def test_touching_boxes_form_one_cluster():
     assert len(clusters) == 1  # deliberate under-segmentation (method.md)
     objects = set(np.unique(mask[labels == clusters[0]]).tolist())
     assert {0, 1} <= objects
+
+
+def test_depth_scaled_linking_keeps_a_far_noisy_wall_whole_and_a_near_step_apart():
+    rng = np.random.default_rng(3)
+    scaled = FrontendConfig(cluster_spacing_factor=2.0, cluster_noise_sigmas=3.0)
+    # A wall at 3 m with Kinect-class noise (14 mm): the fixed 2 cm breaks it up.
+    wall = 3.0 + rng.normal(0.0, 0.014, (30, 40))
+    cloud = _cloud(wall)
+    free = np.ones((30, 40), bool)
+    fixed = euclidean_clusters(cloud, free, CFG.cluster_distance_m)
+    grid = scaled.cluster_threshold_m(cloud[..., 2], 1, SMALL.fx)
+    assert grid.shape == (30, 40) and float(grid.min()) > 0.05  # 2 x 3 cm + 3 x 14 mm
+    whole = euclidean_clusters(cloud, free, grid)
+    assert len(np.unique(fixed)) > 10 and len(np.unique(whole)) == 1
+    # At 1 m the bound stays well under a 5 cm step (this camera's cells are 1 cm apart
+    # there), so the step stays two segments.
+    depth = np.full((30, 40), 1.0)
+    depth[:, 20:] = 1.05
+    near = _cloud(depth)
+    near_grid = scaled.cluster_threshold_m(near[..., 2], 1, SMALL.fx)
+    assert float(near_grid.max()) < 0.03
+    assert len(np.unique(euclidean_clusters(near, free, near_grid))) == 2
+    # The defaults keep the paper-era fixed distance everywhere.
+    np.testing.assert_allclose(CFG.cluster_threshold_m(cloud[..., 2], 1, SMALL.fx), 0.02)

@@ -14,7 +14,15 @@ from gtsam_ip.io.source import ReadOptions
 from gtsam_ip.paths import REPO_ROOT, SEQUENCES_DIR
 from gtsam_ip.pipeline import PipelineConfig, run_sequence
 from gtsam_ip.registration.config import RegistrationConfig
-from gtsam_ip.registration.dense import align, dense_image, fuse, fusion_weight, sparse_sigma_m
+from gtsam_ip.registration.dense import (
+    DenseImage,
+    align,
+    dense_image,
+    depth_huber_m,
+    fuse,
+    fusion_weight,
+    sparse_sigma_m,
+)
 from gtsam_ip.types import Intrinsics, RGBDFrame
 
 SHARED_PIECE = REPO_ROOT / ".." / "shared" / "data" / "tum_fr1_rpy_240"
@@ -43,6 +51,41 @@ def test_the_dense_image_averages_blocks_and_drops_depth_edges():
     np.testing.assert_allclose(img.rgb[:, 2:], 0.0)
     # Block centres: the downscaled principal point of a centred 8x8 camera is centred.
     np.testing.assert_allclose(img.K, [[50.0, 0, 1.5], [0, 50.0, 1.5], [0, 0, 1]])
+
+
+def test_far_blocks_keep_their_noisy_depth_when_the_edge_bound_scales_with_the_noise():
+    k = Intrinsics(100.0, 100.0, 1.5, 1.5, 4, 4)
+    depth = np.full((4, 4), 3.0, np.float32)
+    depth[:2, :2] = [[2.97, 3.02], [3.0, 3.01]]  # 5 cm span: Kinect noise at 3 m
+    depth[2:, 2:] = [[1.0, 3.0], [1.0, 3.0]]  # a true edge: 2 m
+    frame = RGBDFrame(np.zeros((4, 4, 3), np.uint8), depth, k, 0, 0)
+
+    def sigma(z):
+        return 0.0012 + 0.0019 * (np.asarray(z) - 0.4) ** 2  # 14 mm at 3 m
+
+    fixed = dense_image(frame, 2, 0.03)
+    scaled = dense_image(frame, 2, 0.03, sigma, 6.0)
+    assert fixed.depth[0, 0] == 0.0  # dropped by the fixed 3 cm
+    assert scaled.depth[0, 0] == pytest.approx(3.0, abs=1e-6)  # 6 sigma at 3 m: 8 cm
+    assert fixed.depth[1, 1] == 0.0 and scaled.depth[1, 1] == 0.0  # the edge stays out
+    assert scaled.depth[0, 1] == pytest.approx(3.0)
+
+
+def test_the_depth_huber_width_follows_the_noise_at_the_reference_depth():
+    def sigma(z):
+        return 0.0012 + 0.0019 * (np.asarray(z) - 0.4) ** 2
+
+    def image(z: float) -> DenseImage:
+        d = np.full((4, 4), z, np.float32)
+        d[0, 0] = 0.0  # invalid pixels do not count
+        return DenseImage(np.zeros((4, 4, 3), np.float32), d, np.eye(3), 2)
+
+    cfg = RegistrationConfig(dense_depth_huber_sigmas=2.0)
+    assert depth_huber_m(image(1.3), cfg, sigma) == pytest.approx(2 * float(sigma(1.3)))
+    assert depth_huber_m(image(6.0), cfg, sigma) == cfg.dense_depth_outlier_m  # capped
+    # The default (0 sigmas) and a missing noise model keep the fixed width.
+    assert depth_huber_m(image(1.3), CFG, sigma) == pytest.approx(0.7 * CFG.dense_depth_outlier_m)
+    assert depth_huber_m(image(1.3), cfg, None) == pytest.approx(0.7 * CFG.dense_depth_outlier_m)
 
 
 def test_alignment_recovers_a_rendered_motion_from_a_perturbed_guess(rendered):
@@ -100,3 +143,29 @@ def test_on_real_kinect_frames_the_dense_stage_halves_the_frame_to_frame_error()
         errors[dense] = relative_pose_error(est, gt).summary()["trans_median_mm"]
     assert errors[True] < 0.75 * errors[False], errors
     assert errors[True] < 6.0, errors  # open3d's hybrid odometry: 5.6 mm on the whole piece
+
+
+@pytest.mark.skipif(not SHARED_PIECE.is_dir(), reason="../shared/data/tum_fr1_rpy_240 is absent")
+def test_blurred_real_frames_the_sparse_fit_loses_are_tracked_on_the_dense_step():
+    options = ReadOptions(intrinsics=camera_intrinsics("tum-fr1"))
+    with open_sequence(SHARED_PIECE, options=options) as seq:
+        frames = [seq[i] for i in range(12, 24)]  # frames 17-19: no sparse consensus
+    gt = {f.index: f.ground_truth.T_world_cam for f in frames}
+    runs = {}
+    for rescue in (True, False):
+        cfg = PipelineConfig(registration=RegistrationConfig(dense_rescue=rescue))
+        runs[rescue] = run_sequence(frames, cfg)
+    lost = [r.frame_index for r in runs[False].reports if not r.registered]
+    assert lost, "the sparse fit no longer loses a frame here: pick other frames"
+    rescued = runs[True]
+    assert all(r.registered for r in rescued.reports)
+    dense_only = [e["frame"] for e in rescued.events if e["event"] == "tracking_dense_only"]
+    assert dense_only == lost
+    for i in lost:
+        report = rescued.reports[i - 12].maps["m0"]
+        assert report.keyframe is False and report.reason.startswith("dense only (")
+    # The rescued poses are as good as the others: every pair, lost frames included.
+    est = {i: T for i, _, T in rescued.final_maps[0].trajectory()}
+    rpe = relative_pose_error(est, gt).summary()
+    assert rpe["pairs"] == len(frames) - 1
+    assert rpe["trans_max_mm"] < 30.0, rpe  # the camera moves ~2 mm + 1 deg per frame
