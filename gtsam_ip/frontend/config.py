@@ -170,7 +170,10 @@ class FrontendConfig(ConfigSection):
         return np.maximum(self.depth_edge_m, self.depth_edge_sigmas * self.depth_sigma_m(z))
 
     def cluster_threshold_m(self, z, stride: int, fx: float):
-        """The cluster linking distance at depth ``z`` for cells ``stride`` pixels apart."""
+        """The cluster linking distance at depth ``z`` for cells ``stride`` pixels apart (a
+        number when it does not scale with depth)."""
+        if self.cluster_spacing_factor <= 0 and self.cluster_noise_sigmas <= 0:
+            return self.cluster_distance_m
         spacing = np.abs(z) * stride / fx
         return np.fmax(
             self.cluster_distance_m,

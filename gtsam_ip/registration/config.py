@@ -237,8 +237,8 @@ class RegistrationConfig(ConfigSection):
         100.0,
         doc="Huber width of the dense depth residuals in sigmas of the depth noise at the "
         "reference's median depth (at most dense_depth_outlier_m); 0 (default): 0.7 x "
-        "dense_depth_outlier_m. Measured on TUM fr1_rpy, 2 sigma (5.5 mm there): 5.17 mm / "
-        "0.267 deg against 4.86 / 0.269 with the fixed width (both with "
+        "dense_depth_outlier_m, at most 5 cm. Measured on TUM fr1_rpy, 2 sigma (5.5 mm "
+        "there): 5.17 mm / 0.267 deg against 4.86 / 0.269 with the fixed width (both with "
         "dense_depth_edge_sigmas 6).",
     )
     dense_min_pixels: int = bounded(

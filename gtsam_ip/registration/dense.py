@@ -222,12 +222,13 @@ def depth_huber_m(
     """The Huber width (m) of the dense alignment's depth residuals:
     ``dense_depth_huber_sigmas`` noise sigmas at the reference's median depth (2 sigma: 5.5
     mm at 1.3 m, 21 mm at 2.6 m), at most ``dense_depth_outlier_m``; without a noise model
-    (or with 0 sigmas) 0.7 x ``dense_depth_outlier_m``."""
+    (or with 0 sigmas) 0.7 x ``dense_depth_outlier_m``, at most 5 cm."""
+    fixed = min(config.dense_depth_outlier_m * 0.7, 0.05)
     if depth_sigma is None or config.dense_depth_huber_sigmas <= 0:
-        return config.dense_depth_outlier_m * 0.7
+        return fixed
     valid = ref.depth[ref.depth > 0]
     if valid.size == 0:
-        return config.dense_depth_outlier_m * 0.7
+        return fixed
     sigma = float(depth_sigma(np.asarray(np.median(valid))))
     return float(min(config.dense_depth_huber_sigmas * sigma, config.dense_depth_outlier_m))
 
