@@ -19,7 +19,7 @@ import cv2
 import numpy as np
 
 from gtsam_ip.errors import FormatError
-from gtsam_ip.io.images import decode_image_bytes, decoded_with_complaints
+from gtsam_ip.io.images import PNG_SIGNATURE, decode_image_bytes, decoded_with_complaints
 from gtsam_ip.types import MAX_IMAGE_SIDE
 
 #: Raw encodings accepted for colour images, with their channel count.
@@ -29,7 +29,6 @@ DEPTH_ENCODINGS = ("16UC1", "mono16", "32FC1")
 #: ROS's conventional unit of 16-bit depth: millimetres.
 MM_PER_M = 1000.0
 
-_PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 #: compressed_depth_image_transport's ConfigHeader: int32 format, float32 depthQuantA,
 #: float32 depthQuantB.
 _DEPTH_HEADER = struct.Struct("<iff")
@@ -292,14 +291,14 @@ def depth_from_compressed(
         raise CodecError(f"unsupported compressedDepth encoding {encoding!r} in {fmt!r}")
     raw = bytes(data)
     # Very old compressed_depth_image_transport wrote the PNG without the header.
-    if raw[:8] == _PNG_MAGIC:
+    if raw[:8] == PNG_SIGNATURE:
         quant_a, quant_b, png = None, None, raw
     else:
-        if len(raw) < _DEPTH_HEADER.size + len(_PNG_MAGIC):
+        if len(raw) < _DEPTH_HEADER.size + len(PNG_SIGNATURE):
             raise CodecError(f"compressedDepth payload of {len(raw)} bytes is too short")
         _, quant_a, quant_b = _DEPTH_HEADER.unpack_from(raw)
         png = raw[_DEPTH_HEADER.size :]
-        if png[:8] != _PNG_MAGIC:
+        if png[:8] != PNG_SIGNATURE:
             raise CodecError("compressedDepth payload does not hold a PNG after its header")
     pixels, said = decode_image_bytes(png, cv2.IMREAD_UNCHANGED)
     if pixels is None:

@@ -37,7 +37,7 @@ log = logging.getLogger(__name__)
 #: OpenCV would allocate gigabytes for (or refuse with its own error).
 MAX_IMAGE_PIXELS = 1 << 27
 
-_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 # JPEG start-of-frame markers (they carry the size): C0-CF but DHT (C4), JPG (C8), DAC (CC).
 _JPEG_SOF = {0xC0 + k for k in range(16)} - {0xC4, 0xC8, 0xCC}
 
@@ -45,7 +45,7 @@ _JPEG_SOF = {0xC0 + k for k in range(16)} - {0xC4, 0xC8, 0xCC}
 def image_header_size(data: bytes) -> tuple[int, int] | None:
     """``(width, height)`` a PNG's IHDR or a JPEG's start-of-frame claims; None for other
     data or a header too short to tell."""
-    if data[:8] == _PNG_SIGNATURE and len(data) >= 24 and data[12:16] == b"IHDR":
+    if data[:8] == PNG_SIGNATURE and len(data) >= 24 and data[12:16] == b"IHDR":
         return struct.unpack(">II", data[16:24])
     if data[:2] == b"\xff\xd8":
         pos = 2
@@ -73,7 +73,7 @@ def image_header_size(data: bytes) -> tuple[int, int] | None:
 
 def _png_problem(data: bytes) -> str | None:
     """What is wrong with a PNG's chunk structure (a CRC, a truncation), or None."""
-    pos = len(_PNG_SIGNATURE)
+    pos = len(PNG_SIGNATURE)
     first = True
     while True:
         if pos + 12 > len(data):
@@ -106,7 +106,7 @@ def image_data_problem(data: bytes) -> str | None:
             )
         if width == 0 or height == 0:
             return f"the image claims {width} x {height} pixels in its header"
-    if data[:8] == _PNG_SIGNATURE:
+    if data[:8] == PNG_SIGNATURE:
         return _png_problem(data)
     return None
 

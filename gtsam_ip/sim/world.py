@@ -488,19 +488,24 @@ class World:
                 for link in range(-1, p.getNumJoints(robot, physicsClientId=c)):
                     p.setCollisionFilterPair(robot, body, link, -1, 0, physicsClientId=c)
                 continue
-            pts = p.getClosestPoints(robot, body, 0.0, physicsClientId=c)
-            if pts:
-                link = pts[0][3]
-                link_name = (
-                    "base_link"
-                    if link < 0
-                    else p.getJointInfo(robot, link, physicsClientId=c)[12].decode()
-                )
+            link_name = self._robot_link_touching(robot, body)
+            if link_name is not None:
                 raise SceneError(
                     self.scene.label,
                     f"robot: the Fetch at rest ({link_name}) touches the room's {part.name}; "
                     "move robot.base",
                 )
+
+    def _robot_link_touching(self, robot: int, body: int) -> str | None:
+        """The name of a link of ``robot`` in contact with ``body``, None when none is."""
+        p, c = self._p, self.client
+        pts = p.getClosestPoints(robot, body, 0.0, physicsClientId=c)
+        if not pts:
+            return None
+        link = pts[0][3]
+        return (
+            "base_link" if link < 0 else p.getJointInfo(robot, link, physicsClientId=c)[12].decode()
+        )
 
     def _check_far_plane(self) -> None:
         """Warn when part of the room can lie beyond the far clip plane (rendered as
@@ -529,19 +534,12 @@ class World:
 
     def _check_robot_clear(self, body: int) -> None:
         """SceneError when the robot at rest touches the table or an object."""
-        p, c = self._p, self.client
         others = [("the table", self.table_id)]
         names = self.object_names
         others += [(f"object {n!r}", b) for n, b in zip(names, self.object_ids, strict=True)]
         for name, other in others:
-            pts = p.getClosestPoints(body, other, 0.0, physicsClientId=c)
-            if pts:
-                link = pts[0][3]
-                link_name = (
-                    "base_link"
-                    if link < 0
-                    else p.getJointInfo(body, link, physicsClientId=c)[12].decode()
-                )
+            link_name = self._robot_link_touching(body, other)
+            if link_name is not None:
                 raise SceneError(
                     self.scene.label,
                     f"robot: the Fetch at rest ({link_name}) touches {name}; move robot.base "

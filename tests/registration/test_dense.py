@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from gtsam_ip.eval.trajectory import relative_pose_error
+from gtsam_ip.frontend.config import FrontendConfig
 from gtsam_ip.geometry import inv_T, make_T, pose_delta
 from gtsam_ip.io import open_sequence
 from gtsam_ip.io.cameras import camera_intrinsics
@@ -60,8 +61,7 @@ def test_far_blocks_keep_their_noisy_depth_when_the_edge_bound_scales_with_the_n
     depth[2:, 2:] = [[1.0, 3.0], [1.0, 3.0]]  # a true edge: 2 m
     frame = RGBDFrame(np.zeros((4, 4, 3), np.uint8), depth, k, 0, 0)
 
-    def sigma(z):
-        return 0.0012 + 0.0019 * (np.asarray(z) - 0.4) ** 2  # 14 mm at 3 m
+    sigma = FrontendConfig().depth_sigma_m  # Kinect class: 14 mm at 3 m
 
     fixed = dense_image(frame, 2, 0.03)
     scaled = dense_image(frame, 2, 0.03, sigma, 6.0)
@@ -72,8 +72,7 @@ def test_far_blocks_keep_their_noisy_depth_when_the_edge_bound_scales_with_the_n
 
 
 def test_the_depth_huber_width_follows_the_noise_at_the_reference_depth():
-    def sigma(z):
-        return 0.0012 + 0.0019 * (np.asarray(z) - 0.4) ** 2
+    sigma = FrontendConfig().depth_sigma_m
 
     def image(z: float) -> DenseImage:
         d = np.full((4, 4), z, np.float32)
