@@ -445,8 +445,8 @@ def test_a_config_with_a_duplicate_key_is_refused(tmp_path):
 def test_the_shipped_configuration_presets_load():
     presets = sorted((ROOT / "datasets" / "configs").glob("*.yaml"))
     assert presets, "datasets/configs/ holds no preset"
-    far = load_config(ROOT / "datasets" / "configs" / "far_scenes.yaml")
-    assert far.registration.dense_method == "point_to_plane"
-    assert far.registration.dense_sigma_m < PipelineConfig().registration.dense_sigma_m
+    o3d = load_config(ROOT / "datasets" / "configs" / "dense_open3d.yaml")
+    assert o3d.registration.dense_method == "hybrid"
+    assert PipelineConfig().registration.dense_method == "photo_plane"
     for path in presets:
         load_config(path)  # strict: an unknown or out-of-range key raises

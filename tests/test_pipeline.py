@@ -22,6 +22,7 @@ from gtsam_ip.io.tum_trajectory import format_timestamp
 from gtsam_ip.outputs import config_yaml, write_run
 from gtsam_ip.paths import SEQUENCES_DIR
 from gtsam_ip.pipeline import Pipeline, PipelineConfig, load_config, run_sequence
+from gtsam_ip.registration.config import RegistrationConfig
 
 SEQUENCE = SEQUENCES_DIR / "moving_camera.mcap"
 NO_MAP_FROM_NAN = "cannot start a map: 0 point measurements and 0 planes in 0 usable segments"
@@ -178,16 +179,25 @@ def test_bad_frames_mid_sequence_are_reported_and_the_run_goes_on(frames):
     seq = [black(f) if f.index == 4 else no_depth(f) if f.index == 6 else f for f in frames[:10]]
     result = run_sequence(seq, frames_total=10)
     unregistered = {u["frame"]: u["reason"] for u in result.summary()["unregistered"]}
-    assert sorted(unregistered) == [4, 6]
-    for reason in unregistered.values():
-        # Registration's own reason: nothing to match (frame 4) or no depth (frame 6).
-        assert reason.startswith("too few correspondences: 0 point matches"), reason
+    # No depth (frame 6): nothing to register on. Registration's own reason: no matches.
+    assert sorted(unregistered) == [6]
+    assert unregistered[6].startswith("too few correspondences: 0 point matches")
+    # A black image with its depth (frame 4): no keypoints to match, but the static map is
+    # tracked on the dense alignment's depth term alone (registration.dense_rescue).
+    report = result.reports[4].maps["m0"]
+    assert report.keyframe is False
+    assert report.reason.startswith("dense only (too few correspondences: 0 point matches")
+    assert [e["frame"] for e in result.events if e["event"] == "tracking_dense_only"] == [4]
     est = poses(result)
-    assert sorted(est) == [0, 1, 2, 3, 5, 7, 8, 9]
+    assert sorted(est) == [0, 1, 2, 3, 4, 5, 7, 8, 9]
     gt = ground_truth(frames)
-    for i, j in [(3, 5), (5, 7), (0, 9)]:  # across the gaps, and the whole way
+    for i, j in [(3, 4), (4, 5), (5, 7), (0, 9)]:  # across the gaps, and the whole way
         t_err, r_err = motion_error(est, gt, i, j)
         assert t_err < 0.005 and r_err < np.radians(0.3), (i, j, t_err, r_err)
+    # Without the rescue the black frame is reported unregistered like the other.
+    cfg = PipelineConfig(registration=RegistrationConfig(dense_rescue=False))
+    plain = run_sequence(seq, cfg, frames_total=10)
+    assert sorted(u["frame"] for u in plain.summary()["unregistered"]) == [4, 6]
 
 
 def test_a_frame_of_the_wrong_shape_is_reported_not_raised(frames):

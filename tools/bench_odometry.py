@@ -113,7 +113,7 @@ def main() -> None:
         f"{'ms/frame med':>12}"
     )
     rows = [
-        ("gtsam-ip (sparse SLAM)", ours, times),
+        ("gtsam-ip", ours, times),
         ("open3d hybrid odometry", theirs, o3d_times),
     ]
     if len(est) < len(o3d_poses):

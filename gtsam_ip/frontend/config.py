@@ -127,9 +127,10 @@ class FrontendConfig(ConfigSection):
         0.0,
         100.0,
         doc="... the factor on the cells' spacing (z x stride / fx); 0 (default) keeps the "
-        "fixed distance. 2 (with cluster_noise_sigmas 3) is part of the far-scene setting: "
-        "on a room at 2-3 m 1.30 mm / 0.040 deg frame to frame against 1.37 / 0.049; on "
-        "TUM fr1_rpy 4.89 / 0.269 against 4.70 / 0.291 at +6-13 ms per frame (docs/design.md).",
+        "fixed distance. Measured with 2 (and cluster_noise_sigmas 3): with open3d's hybrid "
+        "dense stage, a room at 2-3 m 1.30 mm / 0.040 deg frame to frame against 1.37 / "
+        "0.049 and TUM fr1_rpy 4.89 / 0.269 against 4.70 / 0.291 at +6-13 ms per frame; with "
+        "photo_plane the room 0.170 mm / 0.0051 deg against 0.178 / 0.0052 (docs/design.md).",
     )
     cluster_noise_sigmas: float = bounded(
         0.0, 0.0, 100.0, doc="... and the factor on the depth noise sigma (default 0)."

@@ -171,21 +171,19 @@ class RegistrationConfig(ConfigSection):
     # --- dense refinement (dense.py)
     dense_refine: bool = bounded(
         True,
-        doc="Refine each frame's sparse pose by dense RGB-D odometry (open3d, photometric and "
-        "depth terms) against the previous frame registered to the same map, masked to the "
-        "map's segments, and fuse the chained pose with the sparse one by their "
-        "uncertainties (docs/design.md). On the real TUM piece it halves the frame-to-frame "
-        "error; on the simulator, where the sparse fit is tight, it changes little.",
+        doc="Refine each frame's sparse pose by dense RGB-D alignment (dense_method) against "
+        "the previous frame registered to the same map, masked to the map's segments, and "
+        "fuse the chained pose with the sparse one (docs/design.md). Measured frame to frame: "
+        "real TUM piece 8.72 -> 2.16 mm, simulated room at 2-3 m 2.36 -> 0.178 mm.",
     )
     dense_rescue: bool = bounded(
-        False,
+        True,
         doc="When the sparse registration of the static map fails (motion blur, too few "
         "matches), keep tracking on the dense alignment from the constant-velocity guess "
         "alone: the frame is recorded (no keyframe, no split) and the next one registers "
         "from it. Measured on the real TUM piece: all 40 frames get a pose (3 blurred ones "
-        "had none), 4.71 mm / 0.307 deg over all 39 pairs, but the keyframes that follow "
-        "differ and a false split of the static scene appears 11 frames later; off until "
-        "the split test is robust to it.",
+        "had none) at the same error (2.16 mm / 0.230 deg over all 39 pairs; 2.16 / 0.231 "
+        "over 35 without), and no split.",
     )
     dense_stride: int = bounded(
         2,
@@ -194,16 +192,50 @@ class RegistrationConfig(ConfigSection):
         "a 640x480 camera).",
     )
     dense_method: str = bounded(
-        "hybrid",
-        choices=("hybrid", "point_to_plane", "intensity"),
-        doc="Terms of the dense alignment (open3d's tensor odometry methods): photometric and "
-        "depth ('hybrid'), depth only ('point_to_plane') or photometric only. Measured "
-        "(docs/design.md): hybrid is best on real Kinect frames at 1-2 m; on a simulated "
-        "room seen at 2-3 m point_to_plane with dense_sigma_m 3e-5 is 4x better.",
+        "photo_plane",
+        choices=("photo_plane", "hybrid", "point_to_plane", "intensity"),
+        doc="The dense alignment: 'photo_plane', the project's own (photometric residuals "
+        "with sub-pixel lookups and point-to-plane residuals weighted by the depth noise "
+        "model, registration/photo_plane.py), or one of open3d's tensor odometry methods: "
+        "photometric and depth ('hybrid'), depth only ('point_to_plane'), photometric only "
+        "('intensity'). Measured (docs/design.md): photo_plane is the one setting that is "
+        "precise both on real Kinect frames at 1-2 m and on a room seen at 2-3 m.",
     )
-    dense_levels: int = bounded(1, 1, 4, doc="Pyramid levels of the dense alignment.")
+    dense_levels: int = bounded(
+        2, 1, 4, doc="Pyramid levels of the dense alignment (each halves the resolution)."
+    )
     dense_iterations: int = bounded(
         10, 1, 100, doc="Gauss-Newton iterations per pyramid level of the dense alignment."
+    )
+    dense_converged_m: float = bounded(
+        1e-4,
+        0.0,
+        0.01,
+        doc="photo_plane: a level's iterations stop once a step moves less than this (m) ...",
+    )
+    dense_converged_rad: float = bounded(5e-5, 0.0, 0.01, doc="... and turns less (rad).")
+    dense_photometric_weight: float = bounded(
+        1.0,
+        0.0,
+        100.0,
+        doc="photo_plane: weight of the photometric term against the point-to-plane term, "
+        "both in units of their robust spread (0: point-to-plane only).",
+    )
+    dense_photometric_fraction: float = bounded(
+        0.1,
+        0.001,
+        1.0,
+        doc="photo_plane: the photometric term uses this fraction of the reference's pixels "
+        "with depth, those with the steepest intensity gradient (flat pixels cost time and "
+        "carry little).",
+    )
+    dense_geometric_level: int = bounded(
+        1,
+        0,
+        3,
+        doc="photo_plane: the point-to-plane term is evaluated at this pyramid level or "
+        "coarser (0: the finest). Depth is averaged over blocks there already and it is the "
+        "costly term: level 1 halves the time at the same precision.",
     )
     dense_depth_outlier_m: float = bounded(
         0.03,
@@ -222,14 +254,16 @@ class RegistrationConfig(ConfigSection):
         "sits on a depth edge and gets no depth.",
     )
     dense_depth_edge_sigmas: float = bounded(
-        0.0,
+        6.0,
         0.0,
         100.0,
         doc="... or this many sigmas of the front end's depth noise model at the block's "
-        "depth, if more (Kinect-class noise, 6 sigma: 8 cm at 3 m). Beyond ~2.5 m a block "
-        "of 4 noisy depths spans over 3 cm in most blocks, so the fixed bound alone drops "
-        "most far depth: 6 is part of the far-scene setting (docs/design.md); 0 (default) "
-        "measured better on the TUM frames.",
+        "depth, if more (Kinect-class noise, 6 sigma: 11 mm at 1 m, 8 cm at 3 m, 15 cm at "
+        "4 m), at every pyramid level. Beyond ~2.5 m a block of 4 noisy depths spans over 3 "
+        "cm in most blocks, so the fixed bound alone drops most far depth. Measured with "
+        "photo_plane (docs/design.md): a draw at 1-3 m (room 0.178 mm / 0.0052 deg against "
+        "0.171 / 0.0060 with 0; real TUM piece 2.16 / 0.230 against 2.19 / 0.230), and "
+        "beyond 3 m the fixed bound leaves nothing to align.",
     )
     dense_depth_huber_sigmas: float = bounded(
         0.0,
@@ -263,13 +297,15 @@ class RegistrationConfig(ConfigSection):
         "this skips the stage and its cost).",
     )
     dense_sigma_m: float = bounded(
-        0.0003,
+        3e-5,
         1e-7,
         1.0,
-        doc="Position uncertainty (m) of one dense step, against which the sparse pose's "
-        "(inlier RMSE / sqrt(inliers)) weighs the fusion: w = s_d^2 / (s_d^2 + s_s^2) towards "
-        "the sparse pose. Measured: sparse s_s 0.06 mm on the simulator (w ~ 0.96), 1.4 mm on "
-        "real Kinect frames (w ~ 0.05).",
+        doc="Weight of the dense chain in the fusion, as a position uncertainty (m) of one "
+        "dense step against which the sparse pose's (inlier RMSE / sqrt(inliers)) weighs: "
+        "w = s_d^2 / (s_d^2 + s_s^2) towards the sparse pose. 3e-5 lets the dense chain "
+        "lead and the map pull it back by a few per cent a frame (w ~ 0.01 on real Kinect "
+        "frames, ~0.2 on the simulator's tabletop). Measured (docs/design.md): 1e-4 loses "
+        "the far room (3x worse), 1e-5 changes nothing.",
     )
     dense_threads: int = bounded(
         1,

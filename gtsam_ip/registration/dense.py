@@ -8,16 +8,17 @@ motions are precise, but chained frame to frame it drifts. This stage takes both
 
 1. the frame and the previous frame registered to the same map, downscaled and undistorted
    (:func:`dense_image`), masked to the map's segments (the other maps' objects move
-   differently), are aligned by open3d's tensor RGB-D odometry (photometric and depth terms,
-   ``rgbd_odometry_multi_scale``), starting from the sparse relative motion;
-2. the pose chained from the previous frame's fused pose is blended with the sparse pose,
-   weighted by their uncertainties: ``w = s_d^2 / (s_d^2 + s_s^2)`` towards the sparse pose,
-   with ``s_s = inlier RMSE / sqrt(inliers)`` of the sparse registration and ``s_d`` the
-   dense step's (``RegistrationConfig.dense_sigma_m``). Where the sparse fit is tight (the
-   simulator: 500 inliers, 1.2 mm RMSE) it dominates; where it is loose (real Kinect frames:
-   120 inliers, 14 mm) the dense chain does, pulled back to the map a little every frame.
+   differently), are aligned by the ``dense_method``: the project's own photometric and
+   point-to-plane alignment (:mod:`gtsam_ip.registration.photo_plane`, the default) or one of
+   open3d's tensor RGB-D odometry methods (``rgbd_odometry_multi_scale``), starting from the
+   sparse relative motion;
+2. the pose chained from the previous frame's fused pose is blended with the sparse pose:
+   ``w = s_d^2 / (s_d^2 + s_s^2)`` towards the sparse pose, with ``s_s = inlier RMSE /
+   sqrt(inliers)`` of the sparse registration and ``s_d`` the dense step's weight
+   (``RegistrationConfig.dense_sigma_m``, 0.03 mm): the dense chain leads, pulled back to the
+   map a little every frame (w ~ 0.01 on real Kinect frames, ~0.2 on the simulator's tabletop).
 
-Everything here is plain arrays and open3d calls; the pipeline keeps the references.
+Everything here is plain arrays, numpy and open3d calls; the pipeline keeps the references.
 """
 
 from __future__ import annotations
@@ -25,12 +26,13 @@ from __future__ import annotations
 import functools
 import logging
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from gtsam_ip.geometry import inv_T
+from gtsam_ip.registration import photo_plane
 from gtsam_ip.registration.config import RegistrationConfig
 from gtsam_ip.types import Intrinsics, RGBDFrame
 
@@ -48,13 +50,37 @@ class DenseImage:
     depth: np.ndarray  # (h, w) float32 metres, 0 where invalid
     K: np.ndarray  # noqa: N815 - (3, 3) intrinsics of the downscaled image
     stride: int
+    #: photo_plane's pyramid, built on first use (:func:`levels`).
+    pyramid: list | None = field(default=None, repr=False, compare=False)
 
     def masked(self, mask: np.ndarray | None) -> DenseImage:
-        """The image with depth kept only where ``mask`` (h, w) is set."""
+        """The image with depth kept only where ``mask`` (h, w) is set (its pyramid too,
+        when it has one)."""
         if mask is None:
             return self
         depth = np.where(mask, self.depth, 0.0).astype(np.float32)
-        return DenseImage(self.rgb, depth, self.K, self.stride)
+        pyr = None if self.pyramid is None else photo_plane.masked(self.pyramid, mask)
+        return DenseImage(self.rgb, depth, self.K, self.stride, pyr)
+
+
+def levels(
+    img: DenseImage, config: RegistrationConfig, depth_sigma: DepthSigma | None = None
+) -> list:
+    """The image's photo_plane pyramid (``dense_levels`` levels, depth beyond
+    ``dense_depth_max_m`` dropped, block edges as :func:`dense_image`'s), built once."""
+    if img.pyramid is None or len(img.pyramid) != config.dense_levels:
+        depth = np.where(img.depth <= config.dense_depth_max_m, img.depth, 0.0)
+        img.pyramid = photo_plane.pyramid(
+            img.rgb,
+            depth,
+            img.K,
+            config.dense_levels,
+            config.dense_depth_edge_m,
+            config.dense_geometric_level,
+            depth_sigma,
+            config.dense_depth_edge_sigmas,
+        )
+    return img.pyramid
 
 
 @functools.lru_cache(maxsize=8)
@@ -157,18 +183,73 @@ def align(
     config: RegistrationConfig,
     depth_sigma: DepthSigma | None = None,
 ) -> np.ndarray | None:
-    """``T_cur_ref`` (points of the reference frame into the current frame) by open3d's
-    tensor RGB-D odometry from ``T_cur_ref_init``; None when it fails or moves implausibly
-    far from the initial guess (more than ``dense_max_correction_m`` / ``_rad``).
+    """``T_cur_ref`` (points of the reference frame into the current frame) by the
+    ``dense_method`` from ``T_cur_ref_init``; None when it fails or moves implausibly far
+    from the initial guess (more than ``dense_max_correction_m`` / ``_rad``).
 
-    The depth residuals' Huber width is :func:`depth_huber_m`: the sensor's noise at the
-    reference's median depth when ``depth_sigma`` is given."""
-    import open3d as o3d
-
-    odo = o3d.t.pipelines.odometry
+    photo_plane (:mod:`gtsam_ip.registration.photo_plane`) divides each depth residual by
+    ``depth_sigma`` at its depths. open3d's methods take one Huber width for the depth
+    residuals, :func:`depth_huber_m`: the sensor's noise at the reference's median depth
+    when ``depth_sigma`` is given."""
     valid_ref = int(np.count_nonzero(ref.depth))
     if valid_ref < config.dense_min_pixels or np.count_nonzero(cur.depth) < config.dense_min_pixels:
         return None
+    if config.dense_method == "photo_plane":
+        T = _align_photo_plane(ref, cur, T_cur_ref_init, config, depth_sigma)  # noqa: N806
+    else:
+        T = _align_open3d(ref, cur, T_cur_ref_init, config, depth_sigma)  # noqa: N806
+    if T is None or not np.isfinite(T).all():
+        return None
+    D = inv_T(np.asarray(T_cur_ref_init, dtype=float)) @ T  # noqa: N806
+    angle = float(np.linalg.norm(Rotation.from_matrix(D[:3, :3]).as_rotvec()))
+    if np.linalg.norm(D[:3, 3]) > config.dense_max_correction_m or (
+        angle > config.dense_max_correction_rad
+    ):
+        return None
+    return T
+
+
+def _align_photo_plane(
+    ref: DenseImage,
+    cur: DenseImage,
+    T_cur_ref_init: np.ndarray,  # noqa: N803
+    config: RegistrationConfig,
+    depth_sigma: DepthSigma | None,
+) -> np.ndarray | None:
+    """The project's own alignment (:mod:`gtsam_ip.registration.photo_plane`)."""
+    if depth_sigma is None:  # no noise model: every depth counts alike
+        depth_sigma = _constant_sigma
+    result = photo_plane.align(
+        levels(ref, config, depth_sigma),
+        levels(cur, config, depth_sigma),
+        T_cur_ref_init,
+        depth_sigma,
+        iterations=config.dense_iterations,
+        outlier_m=config.dense_depth_outlier_m,
+        photometric_weight=config.dense_photometric_weight,
+        photometric_fraction=config.dense_photometric_fraction,
+        converged_m=config.dense_converged_m,
+        converged_rad=config.dense_converged_rad,
+        min_pixels=config.dense_min_pixels,
+    )
+    return None if result is None else result.T_cur_ref
+
+
+def _constant_sigma(z: np.ndarray) -> np.ndarray:
+    return np.full(np.shape(z), 0.001, dtype=np.float32)
+
+
+def _align_open3d(
+    ref: DenseImage,
+    cur: DenseImage,
+    T_cur_ref_init: np.ndarray,  # noqa: N803
+    config: RegistrationConfig,
+    depth_sigma: DepthSigma | None,
+) -> np.ndarray | None:
+    """open3d's tensor RGB-D odometry (``dense_method`` hybrid, point_to_plane, intensity)."""
+    import open3d as o3d
+
+    odo = o3d.t.pipelines.odometry
 
     def rgbd(img: DenseImage):
         return o3d.t.geometry.RGBDImage(
@@ -204,16 +285,7 @@ def align(
         return None
     finally:
         o3d.utility.set_max_threads(threads)
-    T = result.transformation.numpy().astype(np.float64)  # noqa: N806
-    if not np.isfinite(T).all():
-        return None
-    D = inv_T(np.asarray(T_cur_ref_init, dtype=float)) @ T  # noqa: N806
-    angle = float(np.linalg.norm(Rotation.from_matrix(D[:3, :3]).as_rotvec()))
-    if np.linalg.norm(D[:3, 3]) > config.dense_max_correction_m or (
-        angle > config.dense_max_correction_rad
-    ):
-        return None
-    return T
+    return result.transformation.numpy().astype(np.float64)
 
 
 def depth_huber_m(

@@ -115,9 +115,12 @@ def test_fusion_weights_follow_the_uncertainties():
     assert sparse_sigma_m(None, 100) == float("inf") and sparse_sigma_m(0.01, 0) == float("inf")
 
 
-def test_the_simulator_keeps_its_sparse_poses(rendered):
-    """Where the sparse fit is tight the stage skips itself: the same poses as without it."""
-    with_dense = run_sequence(rendered)
+def test_a_tight_sparse_fit_skips_the_dense_step(rendered):
+    """Where the sparse fit outweighs the dense step by dense_skip_weight (here: a dense
+    step trusted as little as 0.3 mm against the simulator's 0.06 mm sparse fits) the stage
+    skips itself: the same poses as without it."""
+    loose = RegistrationConfig(dense_sigma_m=0.0003)
+    with_dense = run_sequence(rendered, PipelineConfig(registration=loose))
     without = run_sequence(
         rendered, PipelineConfig(registration=RegistrationConfig(dense_refine=False))
     )
