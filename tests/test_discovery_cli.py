@@ -89,6 +89,9 @@ def test_the_moved_box_is_discovered(recorded):
     assert box["discovered"] and box["map_id"] == "m2" and box["moved_apart"]
     assert box["iou"] > 0.8 and box["purity"] > 0.95
     assert box["tracking_error_mm"] < 5.0 and box["tracking_error_deg"] < 2.0
+    # Every consecutive frame pair the map has, not only its keyframes'.
+    assert box["frame_tracking_pairs"] >= box["tracking_pairs"] >= 1
+    assert box["frame_tracking_median_mm"] < 1.0 and box["frame_tracking_median_deg"] < 1.0
     assert box["model_accuracy_mm"] < 5.0 and 0.2 < box["completeness"] < 0.6
     for key in ("name", "map_id", "iou", "discovered", "purity", "tracking_error_mm"):
         assert key in box

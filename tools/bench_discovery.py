@@ -7,7 +7,8 @@
 For each scene (default: every shipped push scene with two or more objects): record it
 (`gtsam-ip record`), run the maps (`gtsam-ip run`), score them (`gtsam-ip evaluate`) and
 print one row: objects discovered, of those the pushes moved apart how many were discovered,
-the mean purity, tracking and model errors of the discovered objects, false splits,
+the mean purity, tracking errors (over keyframe pairs, and the median over consecutive
+frames), and model errors of the discovered objects, false splits,
 contaminated maps, and the no-interaction baseline. The last line totals the scenes and
 gives the share of moved-apart objects discovered. Nothing is asserted; results belong in
 docs/benchmarks.md with this command. ``--keep`` keeps the recordings and outputs (and
@@ -83,7 +84,8 @@ def main() -> int:
 
 HEADER = (
     f"{'scene':<22} {'found':>7} {'apart':>7} {'purity':>6} {'track mm':>8} {'deg':>5} "
-    f"{'acc mm':>6} {'compl':>5} {'false':>5} {'contam':>6} {'base':>6} {'ms/fr':>6}"
+    f"{'frame mm':>8} {'deg':>6} {'acc mm':>6} {'compl':>5} {'false':>5} {'contam':>6} "
+    f"{'base':>6} {'ms/fr':>6}"
 )
 
 
@@ -97,7 +99,7 @@ def _row(m: dict, summary: dict) -> dict:
     found = [o for o in m["objects"] if o["discovered"]]
 
     def mean(key):
-        vals = [o[key] for o in found if o[key] is not None]
+        vals = [o.get(key) for o in found if o.get(key) is not None]
         return float(np.mean(vals)) if vals else None
 
     return {
@@ -108,6 +110,8 @@ def _row(m: dict, summary: dict) -> dict:
         "purity": mean("purity"),
         "tracking_mm": mean("tracking_error_mm"),
         "tracking_deg": mean("tracking_error_deg"),
+        "frame_mm": mean("frame_tracking_median_mm"),
+        "frame_deg": mean("frame_tracking_median_deg"),
         "accuracy_mm": mean("model_accuracy_mm"),
         "completeness": mean("completeness"),
         "false_splits": m["false_splits"],
@@ -134,7 +138,15 @@ def _total(rows: dict) -> dict:
             "baseline",
         )
     }
-    for k in ("purity", "tracking_mm", "tracking_deg", "accuracy_mm", "completeness"):
+    for k in (
+        "purity",
+        "tracking_mm",
+        "tracking_deg",
+        "frame_mm",
+        "frame_deg",
+        "accuracy_mm",
+        "completeness",
+    ):
         vals = [r[k] for r in rows.values() if r[k] is not None]
         out[k] = float(np.mean(vals)) if vals else None
     out["ms_per_frame"] = float(np.median([r["ms_per_frame"] for r in rows.values()]))
@@ -160,7 +172,8 @@ def _format(name: str, r: dict) -> str:
     return (
         f"{name:<22} {r['discovered']:>3}/{r['objects']:<3} {r['apart_discovered']:>3}/"
         f"{r['apart']:<3} {_f(r['purity'], '6.3f')} {_f(r['tracking_mm'], '8.2f')} "
-        f"{_f(r['tracking_deg'], '5.2f')} {_f(r['accuracy_mm'], '6.2f')} "
+        f"{_f(r['tracking_deg'], '5.2f')} {_f(r['frame_mm'], '8.3f')} "
+        f"{_f(r['frame_deg'], '6.3f')} {_f(r['accuracy_mm'], '6.2f')} "
         f"{_f(r['completeness'], '5.2f')} {r['false_splits']:>5} {r['contaminated']:>6} "
         f"{r['baseline']:>6} {_f(r['ms_per_frame'], '6.0f')}"
     )

@@ -224,6 +224,13 @@ def _map_scores(m, o, t_obj_cam, surfaces, samples, cfg) -> dict[str, Any]:
         out["tracking_error_deg"] = round(float(np.degrees(np.mean(r))), 4)
         cam = camera_motion_errors(traj, t_obj_cam, pairs)
         out["tracking_error_camera_mm"] = round(float(np.mean(cam)) * 1e3, 3)
+    # Every frame the map has a pose for (the dense stage's share), consecutive pairs.
+    frames = sorted(traj)
+    t, r = motion_errors(traj, t_obj_cam, list(zip(frames[:-1], frames[1:], strict=True)))
+    out["frame_tracking_pairs"] = int(len(t))
+    if len(t):
+        out["frame_tracking_median_mm"] = round(float(np.median(t)) * 1e3, 3)
+        out["frame_tracking_median_deg"] = round(float(np.degrees(np.median(r))), 4)
     return out
 
 
