@@ -38,8 +38,9 @@ The rest pose -> above-target and the back moves are joint-space straight lines 
 ``transit_resolution_rad``); when one collides it goes through a via pose ``via_height_m``
 higher. Cartesian paths are IK waypoints every ``line_step_m`` (3x that on the vertical
 moves), each seeded from the previous one (a jump above ``max_joint_step_rad`` drops the
-candidate). Every configuration is checked for self-collision and against the support's slab
-and the obstacles with a ``collision_margin_m`` clearance: all obstacles on the way down;
+candidate). Every configuration is checked for self-collision and against the support's slab,
+the environment (:meth:`PushPlanner.set_environment`: a room's walls and furniture) and the
+obstacles with a ``collision_margin_m`` clearance: all obstacles on the way down;
 during the line and the retract the target (which the hand touches) is left out; on the way
 back the target is checked where the push leaves it (translated by the push).
 
@@ -59,6 +60,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -424,8 +426,24 @@ class PushPlanner:
         self._tool_in_gripper = np.array([config.push.tool_offset_m, 0.0, 0.0])
         self._ik_config = replace(config.ik, time_budget_s=config.push.ik_time_budget_s)
         self._hand_points = self._hand_shape_points()
+        self._environment: tuple[Obstacle, ...] = ()
 
     # ------------------------------------------------------------------ public entry points
+
+    @property
+    def environment(self) -> tuple[Obstacle, ...]:
+        return self._environment
+
+    def set_environment(self, obstacles: Sequence[Obstacle]) -> None:
+        """Static obstacles checked in every plan from now on (a room's walls and furniture,
+        in the base frame): never left out the way a push's target is, and not counted in
+        the approach height or the potential field (which are about the objects on the
+        support). Names must be unique and differ from the objects'."""
+        obstacles = tuple(obstacles)
+        names = [o.name for o in obstacles]
+        if len(set(names)) != len(names) or {_TABLE, _MOVED} & set(names):
+            raise ConfigError(f"environment names must be unique and not reserved: {names}")
+        self._environment = obstacles
 
     def plan_potential(
         self,
@@ -491,7 +509,8 @@ class PushPlanner:
         if rotation and target is None:
             raise ConfigError("a rotation about the target needs a target, not a start point")
         names = [o.name for o in obstacles]
-        if len(set(names)) != len(names) or {_TABLE, _MOVED} & set(names):
+        reserved = {_TABLE, _MOVED} | {o.name for o in self._environment}
+        if len(set(names)) != len(names) or reserved & set(names):
             raise ConfigError(f"obstacle names must be unique and not reserved: {names}")
         target_obstacle = None
         if target_name is not None:
@@ -742,7 +761,7 @@ class PushPlanner:
         moved = []
         if target_obstacle is not None:
             moved = [target_obstacle.translated(push_offset, _MOVED)]
-        for obs in list(obstacles) + moved:
+        for obs in list(self._environment) + list(obstacles) + moved:
             if obs.is_box:
                 checker.add_box(obs.name, obs.T_base_box, obs.size)
             else:
@@ -935,7 +954,7 @@ class PushPlanner:
         # A quick test before any IK: the hand's shape at the pre-push pose inside another
         # box means a collision (the full check below catches the rest).
         hand_at_start = hand + line_points[0]
-        for obs in obstacles:
+        for obs in (*obstacles, *self._environment):
             if obs.is_box and obs is not target_obstacle and _inside_box(hand_at_start, obs):
                 raise _Refused(0, COLLISION, f"the pre-push pose: the hand inside {obs.name}")
 

@@ -467,6 +467,23 @@ class FetchArm(Actuator):
             out.append(Obstacle.box(name, self.T_base_world @ T_world_box, size))
         return out
 
+    def set_room(self, parts) -> None:
+        """The room's walls, ceiling and furniture (``meshes.StaticPart``: their collision
+        boxes) as the planner's environment, checked in every plan. The floor is left out:
+        the base stands on it, and the table's slab keeps the arm above it."""
+        from gtsam_ip.robot.push import Obstacle
+
+        env = []
+        for part in parts:
+            if part.name == "floor":
+                continue
+            for k, (centre, half) in enumerate(part.boxes):
+                T_part_box = np.eye(4)  # noqa: N806
+                T_part_box[:3, 3] = centre
+                T = self.T_base_world @ part.T_world_part @ T_part_box  # noqa: N806
+                env.append(Obstacle.box(f"room {part.name} {k}", T, 2.0 * np.asarray(half)))
+        self.planner.set_environment(env)
+
     def plan(self, push: PushSpec | ObjectPushSpec, rng: np.random.Generator) -> PushPlan:
         """The plan of a scene push from the world's current state."""
         support = self.support()

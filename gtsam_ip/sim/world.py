@@ -250,6 +250,7 @@ class World:
             ]
             if isinstance(self.actuator, FetchArm) and self.room_ids:
                 self._fit_robot_in_room(self.actuator.body)
+                self.actuator.set_room(self.room_parts)  # pushes are checked against it
             self._check_far_plane()
             _raise_on_overlaps(
                 p, self.client, scene, self.object_ids, self.config.overlap_tolerance_m

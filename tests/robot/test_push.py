@@ -197,6 +197,37 @@ def test_pushes_that_cannot_be_reached_or_collide_are_refused(planner):
         planner.plan(0.0, support, [target], target=target.centroid, target_name="nope")
 
 
+def test_the_environment_is_checked_in_every_plan(planner):
+    """A room's static bodies (set once, never left out like the target): a shelf 15 cm above
+    the target blocks the way down; the same push without it is fine."""
+    support = table()
+    target = box("tea", 0.7, 0.0)
+
+    def push():
+        return planner.plan(0.0, support, [target], target=target.centroid, target_name="tea")
+
+    assert push().ok
+    shelf = Obstacle.box("room shelf", _pose(0.7, 0.0, TABLE_Z + 0.2), (0.5, 0.6, 0.04))
+    planner.set_environment([shelf])
+    try:
+        assert planner.environment == (shelf,)
+        blocked = push()
+        assert not blocked.ok and blocked.reason == COLLISION and "room shelf" in blocked.detail
+        with pytest.raises(ConfigError, match="not reserved"):
+            planner.plan(0.0, support, [shelf], target=shelf.centroid, target_name="room shelf")
+    finally:
+        planner.set_environment([])
+    assert push().ok
+    with pytest.raises(ConfigError, match="unique"):
+        planner.set_environment([shelf, shelf])
+
+
+def _pose(x, y, z) -> np.ndarray:
+    T = np.eye(4)  # noqa: N806
+    T[:3, 3] = [x, y, z]
+    return T
+
+
 def test_a_seeded_plan_is_deterministic(planner, robot):
     support = table()
     objects = [box("a", 0.65, -0.12), box("b", 0.72, 0.08, size=(0.07, 0.16, 0.2))]

@@ -273,6 +273,14 @@ def test_the_fetch_stands_in_the_room_clear_of_furniture():
         world.step(240)  # standing on the floor does not move it
         for name, q in world.joint_positions().items():
             assert q == pytest.approx(rest[name], abs=1e-3), name
+        # The arm's planner checks every push against the walls, ceiling and furniture.
+        env = {o.name: o for o in world.actuator.planner.environment}
+        assert not any("floor" in name for name in env)
+        assert {"room wall_east 0", "room ceiling 0", "room furniture_cabinet 0"} <= set(env)
+        cab = env["room furniture_cabinet 0"]
+        centre_world = world.actuator.T_world_base @ np.append(cab.T_base_box[:3, 3], 1.0)
+        np.testing.assert_allclose(centre_world[:2], [2.2, -0.6], atol=1e-9)
+        np.testing.assert_allclose(sorted(cab.size), sorted([0.5, 1.0, 1.8]), atol=1e-9)
     data["room"]["furniture"] = [_furniture(size=[0.4, 0.4, 1.0], pose={"x": -1.2, "y": 0.0})]
     with pytest.raises(SceneError, match="touches the room's furniture_cabinet"):
         World(Scene.from_dict(data, "fetch_at_cabinet"), renderer="tiny", config=FAST)
