@@ -119,8 +119,10 @@ class Pipeline:
         self._gt_T_world_cam: dict[int, np.ndarray] = {}
         self._depth_offsets_ns: list[int] = []  # depth stamp minus colour stamp, per frame
 
-    def process(self, frame: RGBDFrame) -> FrameReport:
+    def process(self, frame: RGBDFrame, next_frame: RGBDFrame | None = None) -> FrameReport:
         """Process one frame (the first usable one starts the static map); its report.
+        ``next_frame``, the frame to be processed next if known, has its SIFT started while
+        this one is registered and mapped (the same results, less waiting).
 
         A frame the front end rejects (images of the wrong shape or type) is reported
         unregistered with the reason; the run goes on.
@@ -139,6 +141,9 @@ class Pipeline:
             meas = self.frontend.process(frame, beside_sift=beside)
         except InputError as exc:
             return self.skip(frame.index, f"unusable frame: {exc}", frame.timestamp_ns)
+        finally:
+            if next_frame is not None:
+                self.frontend.prefetch(next_frame)
         timing = {f"frontend_{k}": v for k, v in meas.timing_ms.items() if k != "total"}
         timing["frontend"] = meas.timing_ms.get("total", (time.perf_counter() - t0) * 1e3)
         return self.process_measurements(meas, timing, t0)
@@ -211,6 +216,13 @@ class Pipeline:
         report.maps[m.id] = MapFrameReport(True, None, len(meas.points), True)
         classes = {m.id: SegmentClasses(m.id, registered=set(usable))}
         self._remember_segments(meas, classes)
+        if self.config.registration.dense_refine and meas.frame is not None:
+            # The first frame is the map's first dense reference, so that the second frame
+            # is refined too (without it, it kept its sparse pose: 8.4 mm off on TUM fr1_rpy
+            # where the refined ones are 1-2 mm).
+            img = meas.beside_sift[0] if isinstance(meas.beside_sift, tuple) else None
+            img = img if img is not None else self._dense_image(meas.frame)
+            self._update_dense_references(meas, img, classes, set())
         self._first_rgb = np.array(meas.frame.rgb) if meas.frame is not None else None
         self._intrinsics = meas.intrinsics
         report.timing_ms["mapping"] = (time.perf_counter() - t) * 1e3
@@ -673,14 +685,25 @@ def run_sequence(
     total = len(frames) if frames_total is None else int(frames_total)
     n = len(frames) if max_frames is None else min(len(frames), int(max_frames))
     pipe = Pipeline(config)
+
+    def read(i: int) -> RGBDFrame | GtsamIpError | None:
+        if i >= n:
+            return None
+        try:
+            return frames[i]
+        except GtsamIpError as exc:
+            return exc
+
     try:
+        # One frame read ahead, so that its SIFT starts while this one is mapped.
+        upcoming = read(0)
         for i in range(n):
-            try:
-                frame = frames[i]
-            except GtsamIpError as exc:
-                report = pipe.skip(i, f"cannot read the frame: {exc}")
+            frame, upcoming = upcoming, read(i + 1)
+            if isinstance(frame, GtsamIpError):
+                report = pipe.skip(i, f"cannot read the frame: {frame}")
             else:
-                report = pipe.process(frame)
+                ahead = upcoming if isinstance(upcoming, RGBDFrame) else None
+                report = pipe.process(frame, next_frame=ahead)
             if on_frame is not None:
                 on_frame(report)
     except BaseException:

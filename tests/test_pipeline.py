@@ -320,3 +320,21 @@ def test_missing_config_file(tmp_path):
 def test_config_yaml_is_plain_yaml(full_run):
     doc = yaml.safe_load(config_yaml(full_run))
     assert set(doc) == {f.name for f in dataclasses.fields(PipelineConfig)}
+
+
+def test_the_frame_loop_reading_ahead_changes_nothing(frames):
+    """run_sequence starts each next frame's SIFT while it maps the current one; frame by
+    frame without that, every pose is the same bit for bit."""
+    seq = frames[:6]
+    ahead = run_sequence(seq)
+    pipe = Pipeline()
+    try:
+        for f in seq:
+            pipe.process(f)
+    finally:
+        pipe.close()
+    plain = pipe.finish(len(seq))
+    a, b = poses(ahead), poses(plain)
+    assert sorted(a) == sorted(b) == list(range(6))
+    for i in a:
+        np.testing.assert_array_equal(a[i], b[i])

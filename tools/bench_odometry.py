@@ -2,7 +2,7 @@
 """Benchmark: gtsam-ip's single-map SLAM against open3d's dense RGB-D odometry.
 
     python tools/bench_odometry.py SEQUENCE [--max-frames N] [--config FILE] [--camera NAME]
-                                   [other read options of gtsam-ip run]
+                                   [--repeat N] [other read options of gtsam-ip run]
 
 Runs both on the same frames of a sequence with ground-truth camera poses and prints
 the relative pose error between consecutive frames (median translation and
@@ -11,7 +11,9 @@ rotation) and the time per frame of each, with the ratios. open3d's odometry is
 options, chained frame to frame. When gtsam-ip leaves frames without a pose, a third row
 gives open3d's error on the pairs gtsam-ip has (the fair comparison: the frames a method
 drops are the hard ones), and the ratios are printed on those pairs too. Nothing is
-asserted; results belong in docs/benchmarks.md with this command.
+asserted; results belong in docs/benchmarks.md with this command. ``--repeat N`` runs both
+N times, alternating, and prints the time ratio of each round (the errors are the same every
+time): this machine's speed drifts by 10-30 % between passes of a few seconds.
 """
 
 from __future__ import annotations
@@ -79,6 +81,7 @@ def main() -> None:
     ap.add_argument("sequence", type=Path)
     ap.add_argument("--max-frames", type=int)
     ap.add_argument("--config", type=Path)
+    ap.add_argument("--repeat", type=int, default=1, help="rounds of both, for the times")
     add_read_options(ap)  # --camera tum-fr1 etc., as gtsam-ip run takes them
     args = ap.parse_args()
 
@@ -100,6 +103,11 @@ def main() -> None:
     ours = relative_pose_error(est, gt).summary()
 
     o3d_poses, o3d_times = open3d_odometry(frames)
+    rounds = [np.median(times) / np.median(o3d_times)]
+    for _ in range(args.repeat - 1):
+        again = run_sequence(frames, load_config(args.config))
+        t_ours = [r.timing_ms["total"] for r in again.reports if "total" in r.timing_ms]
+        rounds.append(np.median(t_ours) / np.median(open3d_odometry(frames)[1]))
     theirs = relative_pose_error(o3d_poses, gt).summary()
     # open3d on the frames gtsam-ip registered: the same pairs, where some were not.
     same = relative_pose_error({i: T for i, T in o3d_poses.items() if i in est}, gt).summary()
@@ -135,6 +143,11 @@ def main() -> None:
             f"ratios on gtsam-ip's pairs: translation error "
             f"{ours['trans_median_mm'] / same['trans_median_mm']:.2f}, rotation error "
             f"{ours['rot_median_deg'] / same['rot_median_deg']:.2f}"
+        )
+    if len(rounds) > 1:
+        print(
+            f"time per frame ratio over {len(rounds)} rounds: median {np.median(rounds):.2f}, "
+            f"{' '.join(f'{r:.2f}' for r in rounds)}"
         )
 
 

@@ -76,9 +76,11 @@ class FrontEnd:
             cv2.setNumThreads(threads if threads > 0 else cv2.getNumberOfCPUs())
         self._sift = SiftDetector(self.config)
         self._pool: concurrent.futures.ThreadPoolExecutor | None = None
+        self._prefetched: tuple[RGBDFrame, concurrent.futures.Future] | None = None
 
     def close(self) -> None:
         """Stop the worker thread (a later ``process`` starts a new one)."""
+        self._drop_prefetch()
         if self._pool is not None:
             self._pool.shutdown(wait=True)
             self._pool = None
@@ -106,11 +108,13 @@ class FrontEnd:
         depth = np.where(valid, depth, np.float32(np.nan))
 
         if cfg.threaded:
-            if self._pool is None:
-                self._pool = concurrent.futures.ThreadPoolExecutor(
-                    max_workers=1, thread_name_prefix="gtsam-ip-sift"
-                )
-            future = self._pool.submit(self._timed_sift, rgb)
+            future = None
+            if self._prefetched is not None and self._prefetched[0] is frame:
+                future = self._prefetched[1]
+                self._prefetched = None
+            self._drop_prefetch()  # one for another frame: not wanted any more
+            if future is None:
+                future = self._worker().submit(self._timed_sift, rgb)
             try:
                 geometry = self._geometry(frame, rgb, depth)
                 extra = _timed(beside_sift)
@@ -133,6 +137,32 @@ class FrontEnd:
         out.timing_ms = timing
         out.beside_sift = extra[0]
         return out
+
+    def prefetch(self, frame: RGBDFrame) -> None:
+        """Start SIFT on ``frame`` in the worker now, while the caller still maps the
+        previous frame, when ``frame`` is the next one it will ``process`` (the frame loop
+        does this: the worker would idle through registration and mapping otherwise). Only
+        with ``threaded``; a frame the front end will reject is left to ``process``."""
+        if not self.config.threaded:
+            return
+        self._drop_prefetch()
+        try:
+            rgb, _ = _checked_images(frame)
+        except InputError:
+            return
+        self._prefetched = (frame, self._worker().submit(self._timed_sift, rgb))
+
+    def _worker(self) -> concurrent.futures.ThreadPoolExecutor:
+        if self._pool is None:
+            self._pool = concurrent.futures.ThreadPoolExecutor(
+                max_workers=1, thread_name_prefix="gtsam-ip-sift"
+            )
+        return self._pool
+
+    def _drop_prefetch(self) -> None:
+        if self._prefetched is not None:
+            concurrent.futures.wait([self._prefetched[1]])
+            self._prefetched = None
 
     # ------------------------------------------------------------------ stages
 

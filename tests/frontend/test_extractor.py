@@ -349,3 +349,22 @@ def test_a_distorted_camera_gives_undistorted_points_and_planes():
     assert angle < 0.01 and offset < 1e-4 and distance < 1e-5
     angle, offset, distance = errors["pinhole"]
     assert angle > 0.2 and offset > 2e-3 and distance > 5e-4
+
+
+def test_sift_started_ahead_gives_the_same_measurements(frame, meas):
+    """The frame loop starts the next frame's SIFT while it maps the current one."""
+    with FrontEnd(CFG) as fe:
+        fe.prefetch(frame)
+        ahead = fe.process(frame)
+        np.testing.assert_array_equal(ahead.points.uv, meas.points.uv)
+        np.testing.assert_array_equal(ahead.points.descriptors, meas.points.descriptors)
+        # Started for another frame than the one processed: dropped, not mixed in.
+        other = dataclasses.replace(frame, rgb=np.ascontiguousarray(frame.rgb[:, ::-1]))
+        fe.prefetch(other)
+        again = fe.process(frame)
+        np.testing.assert_array_equal(again.points.uv, meas.points.uv)
+        # A frame the front end rejects is not started; process says why, as always.
+        bad = dataclasses.replace(frame, rgb=frame.rgb[:, :, 0])
+        fe.prefetch(bad)
+        with pytest.raises(InputError, match="rgb must be"):
+            fe.process(bad)
