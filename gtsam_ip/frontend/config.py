@@ -130,7 +130,7 @@ class FrontendConfig(ConfigSection):
         "fixed distance. Measured with 2 (and cluster_noise_sigmas 3): with open3d's hybrid "
         "dense stage, a room at 2-3 m 1.30 mm / 0.040 deg frame to frame against 1.37 / "
         "0.049 and TUM fr1_rpy 4.89 / 0.269 against 4.70 / 0.291 at +6-13 ms per frame; with "
-        "photo_plane the room 0.170 mm / 0.0051 deg against 0.178 / 0.0052 (docs/design.md).",
+        "photo_plane the room 0.178 mm / 0.0051 deg against 0.176 / 0.0050 (docs/design.md).",
     )
     cluster_noise_sigmas: float = bounded(
         0.0, 0.0, 100.0, doc="... and the factor on the depth noise sigma (default 0)."

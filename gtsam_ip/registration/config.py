@@ -174,7 +174,7 @@ class RegistrationConfig(ConfigSection):
         doc="Refine each frame's sparse pose by dense RGB-D alignment (dense_method) against "
         "the previous frame registered to the same map, masked to the map's segments, and "
         "fuse the chained pose with the sparse one (docs/design.md). Measured frame to frame: "
-        "real TUM piece 8.72 -> 2.16 mm, simulated room at 2-3 m 2.36 -> 0.178 mm.",
+        "real TUM piece 8.72 -> 2.12 mm, simulated room at 2-3 m 2.36 -> 0.176 mm.",
     )
     dense_rescue: bool = bounded(
         True,
@@ -182,7 +182,7 @@ class RegistrationConfig(ConfigSection):
         "matches), keep tracking on the dense alignment from the constant-velocity guess "
         "alone: the frame is recorded (no keyframe, no split) and the next one registers "
         "from it. Measured on the real TUM piece: all 40 frames get a pose (3 blurred ones "
-        "had none) at the same error (2.16 mm / 0.230 deg over all 39 pairs; 2.16 / 0.231 "
+        "had none) at the same error (2.12 mm / 0.229 deg over all 39 pairs; 2.12 / 0.230 "
         "over 35 without), and no split.",
     )
     dense_stride: int = bounded(
@@ -261,8 +261,8 @@ class RegistrationConfig(ConfigSection):
         "depth, if more (Kinect-class noise, 6 sigma: 11 mm at 1 m, 8 cm at 3 m, 15 cm at "
         "4 m), at every pyramid level. Beyond ~2.5 m a block of 4 noisy depths spans over 3 "
         "cm in most blocks, so the fixed bound alone drops most far depth. Measured with "
-        "photo_plane (docs/design.md): a draw at 1-3 m (room 0.178 mm / 0.0052 deg against "
-        "0.171 / 0.0060 with 0; real TUM piece 2.16 / 0.230 against 2.19 / 0.230), and "
+        "photo_plane (docs/design.md): a draw at 1-3 m (room 0.176 mm / 0.0050 deg against "
+        "0.167 / 0.0059 with 0; real TUM piece 2.12 / 0.229 against 2.20 / 0.225), and "
         "beyond 3 m the fixed bound leaves nothing to align.",
     )
     dense_depth_huber_sigmas: float = bounded(
