@@ -1,7 +1,7 @@
 # The dense stage on open3d's tensor RGB-D odometry (photometric + depth difference, 'hybrid')
-# instead of the project's own photo_plane alignment: the defaults before photo_plane, kept for
-# comparisons. Measured (docs/benchmarks.md): on the real TUM piece 4.70 mm / 0.291 deg against
-# photo_plane's 2.12 / 0.229, on the room seen at 2-3 m 1.37 mm against 0.176.
+# instead of the project's own photo_plane alignment: the dense settings before photo_plane, kept
+# for comparisons. Measured (docs/benchmarks.md): on the real TUM piece 4.54 mm / 0.295 deg
+# against photo_plane's 2.12 / 0.229, on the room seen at 2-3 m 1.38 mm against 0.176.
 #
 #   gtsam-ip run SEQUENCE --out DIR --config datasets/configs/dense_open3d.yaml
 registration:
