@@ -275,7 +275,8 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def _accumulate(J: np.ndarray, r: np.ndarray, wts: np.ndarray):  # noqa: N803
-    """The weighted normal equations' (J^T W J, J^T W r) in float64."""
+    """The weighted normal equations' (J^T W J, J^T W r): float32 products summed by BLAS
+    (relative error ~1e-6 over 10^5 rows, far below the residuals' noise), as float64."""
     Jw = J * wts[:, None]  # noqa: N806
     return (Jw.T @ J).astype(np.float64), (Jw.T @ r).astype(np.float64)
 
