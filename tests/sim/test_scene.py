@@ -310,7 +310,9 @@ def test_from_dict_without_a_file_names_the_scene():
         Scene.from_dict(data)
 
 
-def test_trajectory_scene_schema(tmp_path):
+def trajectory_scene(**timing) -> dict:
+    """The base scene as a moving-camera scene (no robot, no pushes): two waypoints and the
+    trajectory's ``timing`` keys."""
     data = base_scene()
     data.pop("robot")
     data["pushes"] = []
@@ -319,8 +321,13 @@ def test_trajectory_scene_schema(tmp_path):
             {"position": [-0.8, 0.2, 0.5], "look_at": [0, 0, 0.05]},
             {"position": [-0.8, -0.2, 0.5], "look_at": [0, 0, 0.05]},
         ],
-        "frames_per_segment": 4,
+        **timing,
     }
+    return data
+
+
+def test_trajectory_scene_schema(tmp_path):
+    data = trajectory_scene(frames_per_segment=4)
     scene = load_scene(write(tmp_path, data))
     assert scene.camera_trajectory.frames_per_segment == (4,)
     data["pushes"] = [{"start": [-0.06, 0.0], "direction_deg": 0, "distance": 0.05}]
@@ -373,16 +380,7 @@ def test_shipped_scene_set():
 def test_a_trajectory_of_too_many_poses_is_refused_before_building_them(tmp_path, timing, key):
     from gtsam_ip.sim.scene import MAX_TRAJECTORY_POSES
 
-    data = base_scene()
-    data.pop("robot")
-    data["pushes"] = []
-    data["camera_trajectory"] = {
-        "waypoints": [
-            {"position": [-0.8, 0.2, 0.5], "look_at": [0, 0, 0.05]},
-            {"position": [-0.8, -0.2, 0.5], "look_at": [0, 0, 0.05]},
-        ],
-        **timing,
-    }
+    data = trajectory_scene(**timing)
     expect_error(tmp_path, data, key, f"more than the limit of {MAX_TRAJECTORY_POSES:,}")
     # At the limit it loads, and the count comes without building a pose.
     data["camera_trajectory"] = {
