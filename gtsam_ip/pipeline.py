@@ -39,6 +39,7 @@ from gtsam_ip.management.contamination import (
     resolve_by_coverage,
 )
 from gtsam_ip.management.dense_stage import DenseStage
+from gtsam_ip.management.divide import divide_segment
 from gtsam_ip.management.evidence import MapEvidence, pixels_per_sample
 from gtsam_ip.management.mapset import FrameRegistration, MapSet, MapTrack, kinematic_prior
 from gtsam_ip.management.motion_test import (
@@ -61,7 +62,7 @@ from gtsam_ip.mapping.config import MapConfig
 from gtsam_ip.mapping.object_map import ObjectMap
 from gtsam_ip.registration.config import RegistrationConfig
 from gtsam_ip.registration.dense import DenseImage
-from gtsam_ip.registration.register import register_at_pose
+from gtsam_ip.registration.register import register_at_pose, segment_counts
 from gtsam_ip.registration.types import PosePrior, RegistrationResult
 from gtsam_ip.results import (
     FrameReport,
@@ -323,6 +324,8 @@ class Pipeline:
             k: classify_frame(meas, k, fr.result, cfg.management, evidence.get(k))
             for k, fr in regs.items()
         }
+        if cfg.management.divide_shared_segments:
+            self._divide_shared(meas, regs, rescued, classes, evidence)
         if evidence:
             self._contested_evidence(classes, evidence)
             for given_up in resolve_by_coverage(list(classes.values()), evidence, cfg.management):
@@ -576,6 +579,66 @@ class Pipeline:
         self._measure_evidence = measure
         return evidence
 
+    def _divide_shared(
+        self,
+        meas: FrameMeasurements,
+        regs: dict[str, FrameRegistration],
+        rescued: dict[str, np.ndarray],
+        classes: dict[str, SegmentClasses],
+        evidence: dict[str, MapEvidence],
+    ) -> None:
+        """Cluster segments several maps register divided between them by their models
+        (:mod:`~gtsam_ip.management.divide`); then the registrations' segment counts, the
+        maps' depth evidence and their classes again. ``meas``, ``classes`` and ``evidence``
+        are updated."""
+        cfg = self.config
+        claims: dict[int, list[str]] = {}
+        for k, c in classes.items():
+            for s in c.registered:
+                claims.setdefault(s, []).append(k)
+        shared = {s: ks for s, ks in claims.items() if len(ks) > 1}
+        if not shared:
+            return
+        models: dict[str, np.ndarray] = {}
+
+        def model_cam(k: str) -> np.ndarray:
+            if k not in models:
+                r = regs[k].result
+                T = rescued.get(k, r.T_map_cam if r.success else None)  # noqa: N806
+                p_map, _ = self.maps[k].map.model_points()
+                if T is None or len(p_map) == 0:
+                    models[k] = np.zeros((0, 3))
+                else:
+                    models[k] = (p_map - T[:3, 3]) @ T[:3, :3]  # p_cam = R^T (p_map - t)
+            return models[k]
+
+        divided = []
+        for s, ks in sorted(shared.items()):
+            if meas.segment_by_id(s).kind != "cluster":
+                continue
+            d = divide_segment(
+                meas,
+                s,
+                {k: model_cam(k) for k in ks},
+                cfg.management.divide_min_part_fraction,
+                cfg.frontend.min_segment_measurements,
+            )
+            if d is not None:
+                divided.append(d)
+                self._event(meas, "segment_divided", **d.to_dict())
+        if not divided:
+            return
+        for fr in regs.values():
+            fr.result.per_segment = segment_counts(meas, fr.result)
+        for k in list(evidence):
+            ev = self._measure_evidence(k)
+            if ev is None:
+                del evidence[k]
+            else:
+                evidence[k] = ev
+        for k, fr in regs.items():
+            classes[k] = classify_frame(meas, k, fr.result, cfg.management, evidence.get(k))
+
     def _contested_evidence(
         self, classes: dict[str, SegmentClasses], evidence: dict[str, MapEvidence]
     ) -> None:
@@ -671,7 +734,8 @@ class Pipeline:
                 camera_known=track.id in self.priors,
             )
             out["depth"] = conf.to_dict()
-            if not conf.confirmed:
+            uninformed = conf.confirmed is None and cfg.split_uninformed_by_significance
+            if not (conf.confirmed or uninformed):
                 return {"split": False, "test": "depth evidence", **out}
         if cfg.split_confidence > 0:
             cov_map = pose_covariance(track.map, meas, dominant)

@@ -102,8 +102,15 @@ class ManagementConfig(ConfigSection):
         1.0,
         doc="... and the depth evidence confirms it (with management.evidence): the group's "
         "pixels agree with the map's latest frame better at the group's own motion than at "
-        "the map's by at least this share. A group the latest frame tells too little about "
-        "does not split.",
+        "the map's by at least this share.",
+    )
+    split_uninformed_by_significance: bool = bounded(
+        True,
+        doc="A group the map's latest frame tells too little about at the map's motion "
+        "(fewer than evidence_min_pixels: the part was not in that frame's segments of the "
+        "map, as when the contamination guard held the map back while its parts drifted "
+        "apart) splits on the significance test alone, the paper's rule. False: it does not "
+        "split.",
     )
     split_confirm_intensity_ratio: float = bounded(
         0.7,
@@ -276,6 +283,22 @@ class ManagementConfig(ConfigSection):
         "saw most of it where it is now (depth agreeing; at least dense_min_coverage of it); "
         "a map that saw at most this ratio of that gives it up (identical objects' shared "
         "descriptors, an object's landmarks left in the static map).",
+    )
+    divide_shared_segments: bool = bounded(
+        True,
+        doc="A cluster segment that several maps register (touching objects the depth "
+        "segmentation shows as one) is divided between them, each pixel, keypoint and cloud "
+        "point going to the map whose model at its pose of the frame is nearest, before the "
+        "contamination guard looks (divide.py). False: the paper's guard alone, which holds "
+        "both maps back (no keyframe, no split) while their objects touch.",
+    )
+    divide_min_part_fraction: float = bounded(
+        0.1,
+        0.0,
+        0.5,
+        doc="... only when every map's part holds at least this share of the segment's "
+        "pixels with depth (a smaller part is the models' overlap at their borders, not an "
+        "object).",
     )
     dense_registered_fraction: float = bounded(
         0.85,

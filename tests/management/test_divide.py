@@ -1,0 +1,222 @@
+"""Dividing a segment several maps register between them (management/divide.py)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from gtsam_ip.frontend.measurements import FrameMeasurements, PointMeasurements, Segment
+from gtsam_ip.management.divide import divide_segment
+from gtsam_ip.pipeline import Pipeline, PipelineConfig
+from gtsam_ip.sim.recorder import Recorder
+from gtsam_ip.types import FETCH_HEAD_CAMERA, RGBDFrame
+
+K = FETCH_HEAD_CAMERA
+
+
+def _back_project(u, v, z):
+    return np.stack([(u - K.cx) * z / K.fx, (v - K.cy) * z / K.fy, z], axis=-1)
+
+
+def _two_touching_boxes(seed=0):
+    """Two box fronts side by side at 0.8 m and 0.85 m depth, touching at x = 0 (u = cx),
+    which the depth segmentation shows as one segment (id 1); the models of the left and
+    right box (their front faces, in the camera frame)."""
+    rng = np.random.default_rng(seed)
+    depth = np.zeros((K.height, K.width), np.float32)
+    labels = np.full((K.height, K.width), -1, np.int32)
+    v0, v1, ul, ur = 200, 300, 230, 400  # left box u in [230, 320), right box [320, 400)
+    uc = int(K.cx)
+    depth[v0:v1, ul:uc] = 0.80
+    depth[v0:v1, uc:ur] = 0.85
+    labels[v0:v1, ul:ur] = 1
+    vv, uu = np.mgrid[v0:v1, ul:ur]
+    pts = _back_project(uu, vv, depth[v0:v1, ul:ur]).reshape(-1, 3)
+    left = pts[uu.ravel() < uc]
+    right = pts[uu.ravel() >= uc]
+    model_left = left[rng.choice(len(left), 300, replace=False)]
+    model_right = right[rng.choice(len(right), 300, replace=False)]
+    # Keypoints: 40 on each box.
+    idx_l = rng.choice(len(left), 40, replace=False)
+    idx_r = rng.choice(len(right), 40, replace=False)
+    p_kp = np.concatenate([left[idx_l], right[idx_r]])
+    uv = np.stack(
+        [K.fx * p_kp[:, 0] / p_kp[:, 2] + K.cx, K.fy * p_kp[:, 1] / p_kp[:, 2] + K.cy], axis=1
+    )
+    points = PointMeasurements(
+        p_cam=p_kp,
+        uv=uv,
+        descriptors=np.zeros((80, 128), np.float32),
+        segment=np.full(80, 1, np.int32),
+        colors=np.zeros((80, 3), np.uint8),
+    )
+    rgb = np.zeros((K.height, K.width, 3), np.uint8)
+    frame = RGBDFrame(rgb=rgb, depth=depth, intrinsics=K, timestamp_ns=0, index=0)
+    segment = Segment(1, "cluster", int((labels == 1).sum()), 80, pts.mean(axis=0))
+    meas = FrameMeasurements(
+        frame_index=0,
+        timestamp_ns=0,
+        intrinsics=K,
+        points=points,
+        planes=[],
+        segments=[segment],
+        segment_labels=labels,
+        segment_clouds={1: (pts[::7].copy(), np.zeros((len(pts[::7]), 3), np.uint8))},
+        frame=frame,
+    )
+    return meas, model_left, model_right, uc
+
+
+def test_a_segment_two_maps_register_is_divided_by_their_models():
+    meas, left, right, uc = _two_touching_boxes()
+    d = divide_segment(meas, 1, {"a": left, "b": right}, 0.1, 20)
+    assert d is not None
+    # The map with the bigger part (the left box: 90 columns against 80) keeps the id.
+    assert d.parts == {"a": 1, "b": 2}
+    labels = meas.segment_labels
+    assert (labels[200:300, 230:uc] == 1).all()
+    assert (labels[200:300, uc:400] == 2).all()
+    assert d.pixels == {"a": 100 * (uc - 230), "b": 100 * (400 - uc)}
+    # Keypoints and cloud points follow their box.
+    left_kp = meas.points.p_cam[:, 2] < 0.825  # the left box is the nearer one
+    assert (meas.points.segment[left_kp] == 1).all()
+    assert (meas.points.segment[~left_kp] == 2).all()
+    for sid, z in ((1, 0.80), (2, 0.85)):
+        p, rgb = meas.segment_clouds[sid]
+        assert len(p) == len(rgb) > 0
+        np.testing.assert_allclose(p[:, 2], z, atol=1e-6)
+    # The segment list: counts, centroids, the new part.
+    seg1, seg2 = meas.segment_by_id(1), meas.segment_by_id(2)
+    assert (seg1.num_points, seg2.num_points) == (40, 40)
+    assert (seg1.num_pixels, seg2.num_pixels) == (d.pixels["a"], d.pixels["b"])
+    assert seg1.centroid_cam[0] < 0 < seg2.centroid_cam[0]
+    assert seg2.kind == "cluster" and not seg1.ignored and not seg2.ignored
+
+
+def test_a_part_with_few_keypoints_is_ignored_as_the_front_end_would():
+    meas, left, right, _ = _two_touching_boxes()
+    d = divide_segment(meas, 1, {"a": left, "b": right}, 0.1, 41)
+    assert d is not None
+    assert meas.segment_by_id(1).ignored and meas.segment_by_id(2).ignored
+
+
+def test_no_division_when_one_part_is_a_sliver():
+    meas, left, right, uc = _two_touching_boxes()
+    before = meas.segment_labels.copy()
+    # A model half a metre behind the segment (a map whose pose is off) is nearer to none
+    # of its pixels: there is nothing to divide.
+    far = right + np.array([0.0, 0.0, 0.5])
+    assert divide_segment(meas, 1, {"a": left, "b": far}, 0.1, 20) is None
+    np.testing.assert_array_equal(meas.segment_labels, before)
+    assert [s.id for s in meas.segments] == [1]
+    assert (meas.points.segment == 1).all()
+
+
+def test_plane_segments_and_frames_without_depth_are_left_alone():
+    meas, left, right, _ = _two_touching_boxes()
+    meas.segments[0].kind = "plane"
+    assert divide_segment(meas, 1, {"a": left, "b": right}, 0.1, 20) is None
+    meas, left, right, _ = _two_touching_boxes()
+    meas.frame = None
+    assert divide_segment(meas, 1, {"a": left, "b": right}, 0.1, 20) is None
+
+
+PUSHED_AGAINST = """\
+name: pushed_against
+description: Boxes a and b each pushed off the table's map, then a against b; then c.
+table:
+  size: [0.6, 1.0]
+  height: 0.72
+  friction: 0.5
+  texture: {type: procedural, seed: 101, style: wood}
+objects:
+  - name: a
+    kind: box
+    size: [0.08, 0.08, 0.12]
+    mass: 0.3
+    friction: 0.5
+    texture: {type: procedural, seed: 21}
+    pose: {x: -0.05, y: 0.13}
+  - name: b
+    kind: box
+    size: [0.08, 0.08, 0.12]
+    mass: 0.3
+    friction: 0.5
+    texture: {type: procedural, seed: 22, style: blobs}
+    pose: {x: -0.05, y: 0.0}
+  - name: c
+    kind: box
+    size: [0.08, 0.08, 0.12]
+    mass: 0.3
+    friction: 0.5
+    texture: {type: procedural, seed: 23}
+    pose: {x: -0.05, y: -0.2}
+robot:
+  base: {x: -0.8, y: 0.0, yaw_deg: 0}
+  torso_lift: 0.35
+  head_pan: 0.0
+  head_tilt: 0.75
+pushes:
+  - {start: [-0.1, 0.13], direction_deg: 0, distance: 0.06}
+  - {start: [-0.1, 0.0], direction_deg: 0, distance: 0.06}
+  - {start: [-0.01, 0.18], direction_deg: -90, distance: 0.06}
+  - {start: [-0.1, -0.2], direction_deg: 0, distance: 0.08}
+"""
+
+
+@pytest.fixture(scope="module")
+def pushed_against(tmp_path_factory):
+    """Boxes a and b pushed one at a time (each splits into a map of its own), then a
+    pushed against b (the depth segmentation shows them as one segment from then on), then
+    a third box pushed on its own."""
+    path = tmp_path_factory.mktemp("scene") / "pushed_against.yaml"
+    path.write_text(PUSHED_AGAINST)
+    with Recorder(path) as rec:
+        return list(rec.frames())
+
+
+def _run(frames, divide):
+    base = PipelineConfig()
+    cfg = dataclasses.replace(
+        base, management=dataclasses.replace(base.management, divide_shared_segments=divide)
+    )
+    pipe = Pipeline(cfg)
+    parts = {}  # frame -> {map: share of its part's pixels on one object, that object}
+    for f in frames:
+        pipe.process(f)
+        meas = pipe.last_measurements
+        for e in pipe.events:
+            if e["event"] == "segment_divided" and e["frame"] == f.index:
+                inst = f.ground_truth.instance_mask
+                out = {}
+                for k, sid in e["parts"].items():
+                    ids, n = np.unique(inst[meas.segment_labels == sid], return_counts=True)
+                    out[k] = (n.max() / n.sum(), int(ids[np.argmax(n)]))
+                parts[f.index] = out
+    return pipe.finish(len(frames)), parts
+
+
+def test_two_object_maps_that_touch_divide_their_segment_and_go_on(pushed_against):
+    result, parts = _run(pushed_against, divide=True)
+    kinds = [(e["frame"], e["event"]) for e in result.events]
+    assert (3, "contamination_skip") not in kinds and (4, "contamination_skip") not in kinds
+    assert sorted(parts) == [3, 4]
+    for by_map in parts.values():
+        assert len(by_map) == 2
+        (share_a, obj_a), (share_b, obj_b) = by_map.values()
+        assert obj_a != obj_b  # one object each
+        assert min(share_a, share_b) > 0.97
+    # Neither map is held back: both may take keyframes and split (a, pushed, took one).
+    for i in (3, 4):
+        assert not any(m.at_risk for m in result.reports[i].maps.values())
+    pushed = {e["map"] for e in result.events if e["event"] == "keyframe_added" and e["frame"] == 3}
+    assert pushed & set(parts[3])
+
+
+def test_without_the_division_the_guard_holds_both_maps_back(pushed_against):
+    result, parts = _run(pushed_against, divide=False)
+    skips = [e for e in result.events if e["event"] == "contamination_skip"]
+    assert [(e["frame"], e["condition"]) for e in skips] == [(3, "a"), (4, "a")]
+    assert parts == {}
