@@ -612,6 +612,9 @@ class Pipeline:
                     models[k] = (p_map - T[:3, 3]) @ T[:3, :3]  # p_cam = R^T (p_map - t)
             return models[k]
 
+        matched = np.zeros(len(meas.points), bool)
+        for fr in regs.values():
+            matched[fr.result.matched_points] = True
         divided = []
         for s, ks in sorted(shared.items()):
             if meas.segment_by_id(s).kind != "cluster":
@@ -622,6 +625,9 @@ class Pipeline:
                 {k: model_cam(k) for k in ks},
                 cfg.management.divide_min_part_fraction,
                 cfg.frontend.min_segment_measurements,
+                matched=matched,
+                max_distance_m=cfg.management.divide_max_distance_m,
+                min_matched=cfg.management.matched_threshold,
             )
             if d is not None:
                 divided.append(d)

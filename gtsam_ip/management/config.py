@@ -300,6 +300,15 @@ class ManagementConfig(ConfigSection):
         "pixels with depth (a smaller part is the models' overlap at their borders, not an "
         "object).",
     )
+    divide_max_distance_m: float = bounded(
+        0.015,
+        0.0,
+        1.0,
+        doc="... and its points farther than this from every map's model make a part of "
+        "their own when some map's descriptors match more than matched_threshold of its "
+        "keypoints (a piece of that map that stayed behind against a neighbour: its map "
+        "splits it off); otherwise they go to the nearest model.",
+    )
     dense_registered_fraction: float = bounded(
         0.85,
         0.0,

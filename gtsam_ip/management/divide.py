@@ -9,8 +9,11 @@ each other later (a cluster pushed apart in pieces stalls).
 Each map's model at its pose of the frame says which part of such a segment is its own: a
 pixel, a keypoint and a model-cloud point of the segment go to the map whose model surface is
 nearest in 3D. The map that gets most of the segment keeps its id; every other part becomes a
-new segment of the frame. The registrations' per-segment counts are then tallied again, so
-that each map registers its own part only. A segment is divided only when every part is big
+new segment of the frame. Points no model explains (farther than ``divide_max_distance_m``
+from all of them) whose keypoints some map's descriptors match are a part of its own: a
+piece of one of the maps that stayed behind against a neighbour, which its map then splits
+off. The registrations' per-segment counts are then tallied again, so that each map
+registers its own part only. A segment is divided only when every part is big
 enough (``divide_min_part_fraction`` of the segment's pixels); otherwise the guard decides as
 before.
 """
@@ -54,12 +57,14 @@ def _back_project(meas: FrameMeasurements, mask: np.ndarray) -> tuple[np.ndarray
     return p, np.column_stack((v, u))
 
 
-def _nearest_owner(points: np.ndarray, trees: list[cKDTree]) -> np.ndarray:
-    """Per point, the index of the tree (model) whose nearest point is closest."""
+def _nearest_owner(points: np.ndarray, trees: list[cKDTree]) -> tuple[np.ndarray, np.ndarray]:
+    """Per point, the index of the tree (model) whose nearest point is closest, and that
+    distance."""
     if len(points) == 0:
-        return np.zeros(0, np.int64)
+        return np.zeros(0, np.int64), np.zeros(0)
     dist = np.column_stack([t.query(points, k=1)[0] for t in trees])
-    return np.argmin(dist, axis=1)
+    owner = np.argmin(dist, axis=1)
+    return owner, dist[np.arange(len(points)), owner]
 
 
 def divide_segment(
@@ -68,13 +73,23 @@ def divide_segment(
     models_cam: Mapping[str, np.ndarray],
     min_part_fraction: float,
     min_measurements: int,
+    matched: np.ndarray | None = None,
+    max_distance_m: float = np.inf,
+    min_matched: int = 0,
 ) -> Division | None:
     """Divide ``segment_id`` of ``meas`` between the maps whose models (``(K, 3)`` points in
     this frame's camera frame, at each map's pose of the frame) are given; ``meas`` is changed
     in place (labels, keypoints' segments, segment clouds, the segment list). None, and
     ``meas`` untouched, when a part would hold less than ``min_part_fraction`` of the
     segment's pixels with depth, or the frame has no depth. A new part is ignored, as the
-    front end has it, when it holds fewer than ``min_measurements`` keypoints."""
+    front end has it, when it holds fewer than ``min_measurements`` keypoints.
+
+    Points farther than ``max_distance_m`` from every model make a part of their own (the
+    map id ``""`` in the result) when it is big enough and more than ``min_matched`` of its
+    keypoints are ``matched`` (a boolean per keypoint: some map's descriptors were seen
+    there): a part of one of the maps that did not follow its motion (an object left
+    behind against a neighbour), which that map then splits off. Otherwise they go to the
+    nearest model."""
     ids = [k for k, m in models_cam.items() if len(m)]
     if len(ids) < 2 or meas.frame is None:
         return None
@@ -86,43 +101,51 @@ def divide_segment(
     p_px, vu = _back_project(meas, mask)
     if len(p_px) == 0:
         return None
-    owner_px = _nearest_owner(p_px, trees)
+    kp = np.flatnonzero(meas.points.segment == segment_id)
+    owner_px, dist_px = _nearest_owner(p_px, trees)
+    owner_kp, dist_kp = _nearest_owner(meas.points.p_cam[kp], trees)
+    cloud = meas.segment_clouds.get(segment_id)
+    owner_cl, dist_cl = _nearest_owner(cloud[0], trees) if cloud is not None else (None, None)
+
+    # The part no model explains, when it is a map's part that stayed behind.
+    far_px, far_kp = dist_px > max_distance_m, dist_kp > max_distance_m
+    is_matched = np.zeros(len(kp), bool) if matched is None else np.asarray(matched)[kp]
+    if (
+        np.count_nonzero(far_px) >= min_part_fraction * len(p_px)
+        and np.count_nonzero(far_kp & is_matched) > min_matched
+    ):
+        ids.append("")
+        left = len(ids) - 1
+        owner_px[far_px], owner_kp[far_kp] = left, left
+        if owner_cl is not None:
+            owner_cl[dist_cl > max_distance_m] = left
+
     counts = np.bincount(owner_px, minlength=len(ids))
     if counts.min() < min_part_fraction * len(p_px):
         return None
     keeper = int(np.argmax(counts))
     next_id = max(s.id for s in meas.segments) + 1
-    part_id = {}
+    part_id = np.zeros(len(ids), np.int32)
     for i in range(len(ids)):
         if i == keeper:
             part_id[i] = segment_id
         else:
             part_id[i], next_id = next_id, next_id + 1
 
-    # Pixels: those with depth by their nearest model; those without stay with the keeper.
+    # Pixels with depth by their nearest model; those without stay with the keeper.
     labels = meas.segment_labels.copy()
-    labels[vu[:, 0], vu[:, 1]] = np.array([part_id[int(o)] for o in range(len(ids))])[owner_px]
+    labels[vu[:, 0], vu[:, 1]] = part_id[owner_px]
     meas.segment_labels = labels
-
-    # Keypoints of the segment.
-    kp = np.flatnonzero(meas.points.segment == segment_id)
-    owner_kp = _nearest_owner(meas.points.p_cam[kp], trees)
     seg_of_kp = meas.points.segment.copy()
-    seg_of_kp[kp] = np.array([part_id[o] for o in range(len(ids))], np.int32)[owner_kp]
+    seg_of_kp[kp] = part_id[owner_kp]
     meas.points.segment = seg_of_kp
-
-    # The segment's cloud for the models.
-    clouds = {}
-    if segment_id in meas.segment_clouds:
-        p_cam, rgb = meas.segment_clouds[segment_id]
-        owner_cl = _nearest_owner(p_cam, trees)
+    if cloud is not None:
+        p_cam, rgb = cloud
         for i in range(len(ids)):
             sel = owner_cl == i
-            clouds[part_id[i]] = (p_cam[sel], rgb[sel])
-    meas.segment_clouds.update(clouds)
+            meas.segment_clouds[int(part_id[i])] = (p_cam[sel], rgb[sel])
 
     # The segment list.
-    new_segments = []
     for i in range(len(ids)):
         sel = owner_px == i
         n_points = int(np.count_nonzero(seg_of_kp == part_id[i]))
@@ -132,9 +155,9 @@ def divide_segment(
             seg.num_pixels, seg.num_points, seg.centroid_cam = n_pixels, n_points, centroid
             seg.ignored = n_points < min_measurements
         else:
-            new_segments.append(
+            meas.segments.append(
                 Segment(
-                    id=part_id[i],
+                    id=int(part_id[i]),
                     kind="cluster",
                     num_pixels=n_pixels,
                     num_points=n_points,
@@ -142,9 +165,8 @@ def divide_segment(
                     ignored=n_points < min_measurements,
                 )
             )
-    meas.segments.extend(new_segments)
     return Division(
         segment_id,
-        {ids[i]: part_id[i] for i in range(len(ids))},
+        {ids[i]: int(part_id[i]) for i in range(len(ids))},
         {ids[i]: int(np.count_nonzero(labels == part_id[i])) for i in range(len(ids))},
     )

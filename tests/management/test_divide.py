@@ -220,3 +220,28 @@ def test_without_the_division_the_guard_holds_both_maps_back(pushed_against):
     skips = [e for e in result.events if e["event"] == "contamination_skip"]
     assert [(e["frame"], e["condition"]) for e in skips] == [(3, "a"), (4, "a")]
     assert parts == {}
+
+
+def test_a_part_no_model_explains_is_its_own_when_a_map_matched_it():
+    """Map "b"'s model holds only the upper half of the right box (its lower half did not
+    follow b's motion: a piece of b left behind). Where some map's descriptors are seen on
+    that lower half, the points more than 1.5 cm from every model become a part of their
+    own (map id ""), which b will split off; where none are, they go to the nearest model."""
+    meas, left, right, _ = _two_touching_boxes()
+    v_right = K.fy * right[:, 1] / right[:, 2] + K.cy
+    upper = right[v_right < 250]
+    kp_v = meas.points.uv[:, 1]
+    lower_kp = (meas.points.p_cam[:, 2] > 0.825) & (kp_v >= 262)  # beyond 1.5 cm (~10 rows)
+    matched = lower_kp.copy()
+    args = dict(min_part_fraction=0.1, min_measurements=5, max_distance_m=0.015, min_matched=3)
+    d = divide_segment(meas, 1, {"a": left, "b": upper}, matched=matched, **args)
+    assert d is not None and set(d.parts) == {"a", "b", ""}
+    assert (meas.points.segment[lower_kp] == d.parts[""]).all()
+    labels = meas.segment_labels
+    assert (labels[265:300, 330:400] == d.parts[""]).all()
+    assert (labels[200:250, 330:400] == d.parts["b"]).all()
+
+    meas, left, right, _ = _two_touching_boxes()
+    d = divide_segment(meas, 1, {"a": left, "b": upper}, matched=np.zeros_like(matched), **args)
+    assert d is not None and set(d.parts) == {"a", "b"}
+    assert set(np.unique(meas.segment_labels[meas.segment_labels >= 0])) == {1, d.parts["b"]}
