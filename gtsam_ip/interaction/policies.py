@@ -40,6 +40,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from gtsam_ip.errors import ConfigError
 from gtsam_ip.interaction.config import InteractionConfig
@@ -107,7 +108,14 @@ class Memory:
 
     def looks_unreachable(self, start_base: np.ndarray, angle: float, cfg) -> bool:
         """Whether a push from ``start_base`` at ``angle`` is like one found out of reach."""
-        return any(_alike(spot, a, start_base, angle, cfg) for spot, a in self.unreachable)
+        if len(self.unreachable) < 8:
+            return any(_alike(spot, a, start_base, angle, cfg) for spot, a in self.unreachable)
+        # Many refusals (clutter): the hand starts near this one first, all at once.
+        spots = np.array([spot for spot, _ in self.unreachable])
+        d = spots - start_base
+        # (a hair wider than the radius: _alike's own test decides)
+        near = np.flatnonzero(np.sqrt((d * d).sum(axis=1)) < cfg.unreachable_radius_m * 1.001)
+        return any(_alike(*self.unreachable[k], start_base, angle, cfg) for k in near)
 
     def looks_ineffective(self, h: Hypothesis, start_base: np.ndarray, angle: float, cfg) -> bool:
         """Whether a push of ``h`` from ``start_base`` at ``angle`` is like one that moved
@@ -280,6 +288,7 @@ class SingulatePolicy(Policy):
                 else np.zeros((0, 2))
             )
             xy = _footprint(support.to_plane(part), cfg.footprint_cell_m)
+            rest_tree = cKDTree(rest_xy)  # _end_gap's, built once for the directions
             centre = xy.mean(axis=0)
             repellers = [support.from_plane(p.mean(axis=0)) for p in map(support.to_plane, rest)]
             alpha_p, _ = potential_direction(
@@ -298,7 +307,7 @@ class SingulatePolicy(Policy):
                 distance = cfg.push_distance_m if blocked else min(cfg.push_distance_m, free)
                 back, front = float(along.min()), float(along.max())
                 mid = float(np.median(across))
-                gap = _end_gap(xy, rest_xy, d * distance)
+                gap = _end_gap(xy, rest_tree, d * distance)
                 # Where across the part the hand pushes: its middle, or a little to either
                 # side (away from a tall neighbour the wrist would sweep).
                 span = (
@@ -432,15 +441,18 @@ def _footprint(xy: np.ndarray, cell: float) -> np.ndarray:
     return (np.column_stack([key // width, key % width]) + lo + 0.5) * cell
 
 
-def _end_gap(moving: np.ndarray, others: np.ndarray, shift: np.ndarray) -> float:
+def _end_gap(moving: np.ndarray, others, shift: np.ndarray) -> float:
     """The smallest distance between the points ``moving`` moved by ``shift`` and
-    ``others`` (plane coordinates); inf without others."""
-    if not len(others):
+    ``others`` (plane coordinates, or a ``cKDTree`` of them); inf without others."""
+    tree = others if isinstance(others, cKDTree) else None
+    if tree is None:
+        if not len(others):
+            return math.inf
+        tree = cKDTree(others)
+    if not tree.n:
         return math.inf
-    from scipy.spatial import cKDTree
-
     step = max(1, len(moving) // 400)
-    d, _ = cKDTree(others).query(moving[::step] + shift, k=1)
+    d, _ = tree.query(moving[::step] + shift, k=1)
     return float(d.min())
 
 

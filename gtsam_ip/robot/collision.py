@@ -16,6 +16,7 @@ import itertools
 from collections.abc import Collection, Iterable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import coal
 import numpy as np
@@ -178,19 +179,22 @@ class CollisionChecker:
 
     def add_box(self, name: str, T_base_box: np.ndarray, size: Iterable[float]) -> None:  # noqa: N803
         """A box of ``size`` (x, y, z extents, m) centred at ``T_base_box`` (e.g. the table)."""
+        self._set_obstacle(name, *self.box_shape(name, T_base_box, size))
+
+    @staticmethod
+    def box_shape(name: str, T_base_box: np.ndarray, size: Iterable[float]):  # noqa: N803
+        """The shape and placement :meth:`add_box` makes (for :meth:`set_obstacles`)."""
         size = np.asarray(size, dtype=np.float64)
         if size.shape != (3,) or not np.all(size > 0):
             raise ConfigError(f"obstacle {name!r}: box size must be 3 positive lengths, got {size}")
         T = np.asarray(T_base_box, dtype=np.float64)
         if T.shape != (4, 4):
             raise ConfigError(f"obstacle {name!r}: T_base_box must be 4x4, got {T.shape}")
-        self._set_obstacle(name, coal.Box(*size), pin.SE3(T[:3, :3], T[:3, 3]))
+        return coal.Box(*size), pin.SE3(T[:3, :3], T[:3, 3])
 
-    def add_point_cloud(
-        self, name: str, points_base: np.ndarray, resolution_m: float | None = None
-    ) -> None:
-        """A point cloud ((N, 3), base frame) as an octree of ``resolution_m`` leaves (default
-        ``config.cloud_resolution_m``)."""
+    def cloud_shape(self, name: str, points_base: np.ndarray, resolution_m: float | None = None):
+        """The octree :meth:`add_point_cloud` makes of ``points_base`` (for
+        :meth:`set_obstacles`; a caller may keep it for the next scene with that cloud)."""
         points = np.asarray(points_base, dtype=np.float64)
         if points.ndim != 2 or points.shape[1] != 3 or len(points) == 0:
             raise ConfigError(f"obstacle {name!r}: points must be a non-empty (N, 3) array")
@@ -199,7 +203,23 @@ class CollisionChecker:
         resolution = self.config.cloud_resolution_m if resolution_m is None else resolution_m
         if not resolution > 0:
             raise ConfigError(f"obstacle {name!r}: resolution must be positive, got {resolution}")
-        tree = coal.makeOctree(np.ascontiguousarray(points), float(resolution))
+        return coal.makeOctree(np.ascontiguousarray(points), float(resolution))
+
+    def set_obstacles(self, obstacles: Iterable[tuple[str, Any, pin.SE3]]) -> None:
+        """Replace every obstacle by ``(name, coal shape, placement)`` triples at once: one
+        rebuild of the pairs instead of one per :meth:`add_box` or :meth:`add_point_cloud`."""
+        self._obstacles = {
+            name: pin.GeometryObject(name, 0, 0, placement, shape)
+            for name, shape, placement in obstacles
+        }
+        self._rebuild_obstacles()
+
+    def add_point_cloud(
+        self, name: str, points_base: np.ndarray, resolution_m: float | None = None
+    ) -> None:
+        """A point cloud ((N, 3), base frame) as an octree of ``resolution_m`` leaves (default
+        ``config.cloud_resolution_m``)."""
+        tree = self.cloud_shape(name, points_base, resolution_m)
         self._set_obstacle(name, tree, pin.SE3.Identity())
 
     def remove(self, name: str) -> None:

@@ -130,6 +130,10 @@ class IKSolver:
     def _search(self, p_target, R_target, seed, t0) -> IKResult:
         raise NotImplementedError
 
+    def reset(self) -> None:
+        """Back to the state just after construction: the same solves give the same answers
+        as a new solver's (a planner reuses one solver per plan instead of building one)."""
+
     def pose_errors(self, q: np.ndarray, p_target: np.ndarray, R_target: np.ndarray):
         """Position and rotation error vectors (root frame) of ``q`` to the target."""
         pin.framesForwardKinematics(self.chain.model, self._data, q)
@@ -200,9 +204,13 @@ class PinocchioIK(IKSolver):
         super().__init__(chain, config)
         rng = np.random.default_rng(config.seed)
         self._pool = rng.uniform(chain.lower, chain.upper, size=(config.restart_pool, chain.n))
-        self._offset_rng = np.random.default_rng([config.seed, 1])
         self._offsets: list[int] = []
+        self.reset()
         self._weights = np.array([1.0, 1.0, 1.0] + [config.rotation_weight_m] * 3)
+
+    def reset(self) -> None:
+        self._offset_rng = np.random.default_rng([self.config.seed, 1])
+        self._offsets = []
 
     def _next_offset(self) -> int:
         if not self._offsets:
