@@ -337,6 +337,31 @@ class PushConfig(ConfigSection):
         doc="IK solutions tried for the first pose of a candidate (from the rest pose, then "
         "random seeds) until one is collision-free.",
     )
+    reach_prefilter: bool = bounded(
+        True,
+        doc="Before any IK, refuse an orientation candidate one of whose waypoints (the "
+        "pre-push pose, the push line, the descent and the retract) the arm cannot reach: "
+        "its wrist-flex joint beyond the upper arm and forearm's length of the furthest "
+        "place the shoulder pan can carry the shoulder (gtsam_ip.robot.push.ArmReach, a "
+        "necessary condition read from the URDF). Off: every candidate goes to the IK.",
+    )
+    hand_prefilter: bool = bounded(
+        True,
+        doc="Before any IK, refuse an orientation candidate whose hand, at the pre-push pose, "
+        "would come within collision_margin_m of a point of an obstacle cloud (the "
+        "gripper's pose alone places the hand, so no arm configuration avoids it); and "
+        "when the pre-push pose's full check finds only the hand's links touching "
+        "obstacles, do not try other IK solutions of it (ik_attempts). Off: both go to "
+        "the IK and the full checks.",
+    )
+    reach_margin_m: float = bounded(
+        0.005,
+        0.0,
+        0.5,
+        doc="reach_prefilter refuses a waypoint only when its wrist is at least this far "
+        "(m) beyond the arm's length: numerical slack for a bound that solved poses meet "
+        "exactly at full stretch.",
+    )
 
 
 @dataclass(frozen=True)

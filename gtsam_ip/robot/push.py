@@ -53,12 +53,28 @@ or with no candidate whose motion is reachable and collision-free, is refused
 The trajectories (:mod:`gtsam_ip.robot.trajectory`) are timed within the URDF's velocity
 limits (scaled by ``MotionConfig.velocity_scale``) and ``MotionConfig``'s acceleration limits;
 the push line at ``speed_mps``, the vertical moves at ``MotionConfig.vertical_speed``.
-Planning is deterministic: each plan uses a fresh IK solver (seeded restarts), so its result
-depends only on its inputs (IK time budgets aside: a solve that runs out of time fails).
+Before any IK, two tests refuse an orientation candidate that could not pass, at the cost
+of a few multiplications instead of IK solves (in clutter most candidates are refused): every
+waypoint (pre-push pose, line, descent, retract) within the arm's reach (:class:`ArmReach`:
+the wrist-flex joint within the upper arm and forearm's length of where the shoulder pan can
+put the shoulder; ``PushConfig.reach_prefilter``), and no point of an obstacle cloud within
+``collision_margin_m`` of the hand's shapes at the pre-push pose (``hand_prefilter``; the
+gripper's pose alone places the hand). A pre-push pose whose full check finds only the
+hand's links touching obstacles is not solved again from other seeds. Both tests are
+necessary conditions, so they refuse nothing the IK and the checks would accept; skipping
+solves does shift the solver's later restarts (below), so an episode may still take another
+path.
+
+Planning is deterministic: each plan solves with the planner's IK solver brought back to its
+initial state (seeded restarts, :meth:`~gtsam_ip.robot.ik.IKSolver.reset`), so its result
+depends only on its inputs (IK time budgets aside: a solve that runs out of time fails). The
+obstacle clouds' octrees are kept between plans (a decision plans many candidates against the
+same clouds).
 """
 
 from __future__ import annotations
 
+import hashlib
 import math
 import time
 from collections.abc import Sequence
@@ -66,6 +82,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 import pinocchio as pin
+from scipy.spatial import cKDTree
 
 from gtsam_ip.errors import ConfigError
 from gtsam_ip.robot.collision import CollisionChecker
@@ -114,6 +131,9 @@ FETCH_UNTUCK_ARM = {
 }
 
 _TABLE = "__support__"
+#: Octrees (and k-d trees) of obstacle clouds the planner keeps between plans (a memory
+#: bound, not a behaviour: a cloud whose tree was dropped gets the same one again).
+_OCTREES_KEPT = 64
 _MOVED = "__target_after_push__"
 
 
@@ -248,6 +268,12 @@ class Obstacle:
         return Obstacle(name or self.name, self.points + offset, T, self.size)
 
 
+def _cloud_key(points: np.ndarray) -> tuple:
+    """What names a cloud's contents (its shape and a hash of its bytes)."""
+    points = np.ascontiguousarray(points, dtype=np.float64)
+    return points.shape, hashlib.blake2b(points.tobytes(), digest_size=16).digest()
+
+
 def potential_direction(
     target: np.ndarray,
     others: np.ndarray,
@@ -374,21 +400,126 @@ class GraspPlan:
 
 
 class _Refused(Exception):
-    def __init__(self, stage: int, reason: str, detail: str):
+    """A candidate refused at ``stage``; ``hand_only``: a collision of the hand's links with
+    obstacles only, which the gripper's pose alone decides (another IK solution of the same
+    pose meets it too)."""
+
+    def __init__(self, stage: int, reason: str, detail: str, hand_only: bool = False):
         super().__init__(detail)
         self.stage, self.reason, self.detail = stage, reason, detail
+        self.hand_only = hand_only
 
 
 @dataclass
 class _Counters:
     ik: int = 0
     checks: int = 0
+    reach: int = 0  # reach tests (ArmReach) made before the IK
+    hand_tests: int = 0  # clouds tested against the hand's shapes before the IK
 
 
 @dataclass(frozen=True)
 class _Candidate:
     label: str
     R_base_gripper: np.ndarray  # noqa: N815
+
+
+@dataclass(frozen=True)
+class ArmReach:
+    """A necessary condition for the Fetch's arm to reach a gripper pose, in a few
+    multiplications (no IK): the wrist-flex joint's centre, which sits a fixed offset back
+    along the gripper's x axis (the wrist roll turns about that axis), must lie within the
+    upper arm's and forearm's length (``arm_m``, the joint placements from the upper-arm roll
+    to the wrist flex: no configuration puts them farther apart) of the shoulder-lift joint's
+    centre, which the shoulder pan carries on a circle about its axis within its limits.
+    Every number comes from the robot model (:meth:`from_robot`); the test ignores the other
+    joints' limits and collisions, so a pose it passes may still be unreachable, but one it
+    fails is (up to ``margin``)."""
+
+    pan_origin: np.ndarray  # the shoulder-pan joint's origin, base frame
+    pan_frame: np.ndarray  # its frame's rotation at pan angle 0 (z: the pan axis), base frame
+    lift_offset: np.ndarray  # the shoulder-lift joint's origin in the pan frame at angle 0
+    pan_limits: tuple[float, float]
+    arm_m: float
+    wrist_in_gripper: np.ndarray  # the wrist-flex joint's origin in the gripper frame
+
+    @classmethod
+    def from_robot(cls, robot: RobotModel, q: np.ndarray) -> ArmReach:
+        """From the Fetch model at ``q`` (its torso height)."""
+        model = robot.model
+        ids = {n: model.getJointId(n) for n in _REACH_JOINTS}
+        pan, lift, wrist = (ids[n] for n in _REACH_JOINTS)
+        q0 = np.asarray(q, dtype=np.float64).copy()
+        q0[robot.joint_index("shoulder_pan_joint")] = 0.0
+        data = model.createData()
+        pin.framesForwardKinematics(model, data, q0)
+        M_pan = data.oMi[pan]
+        arm = sum(
+            float(np.linalg.norm(model.jointPlacements[j].translation))
+            for j in range(lift + 1, wrist + 1)
+        )
+        T_gripper = data.oMf[model.getFrameId(FETCH_GRIPPER_FRAME)]
+        wrist_in_gripper = (T_gripper.inverse() * data.oMi[wrist]).translation.copy()
+        k = robot.joint_index("shoulder_pan_joint")
+        return cls(
+            pan_origin=M_pan.translation.copy(),
+            pan_frame=M_pan.rotation.copy(),
+            lift_offset=(M_pan.inverse() * data.oMi[lift]).translation.copy(),
+            pan_limits=(float(robot.lower[k]), float(robot.upper[k])),
+            arm_m=arm,
+            wrist_in_gripper=wrist_in_gripper,
+        )
+
+    def slack(self, p_gripper: np.ndarray, R_gripper: np.ndarray) -> float:  # noqa: N803
+        """How much nearer (m) than the arm's length the wrist-flex joint of a gripper at
+        ``p_gripper``, ``R_gripper`` (base frame) would be to the nearest place the shoulder
+        pan can carry the shoulder-lift joint to; negative: out of reach."""
+        return float(
+            self.slacks(np.reshape(p_gripper, (1, 3)), np.reshape(R_gripper, (1, 3, 3)))[0]
+        )
+
+    def slacks(self, p_gripper: np.ndarray, R_gripper: np.ndarray) -> np.ndarray:  # noqa: N803
+        """:meth:`slack` of (K, 3) gripper positions with their (K, 3, 3) rotations."""
+        w = (p_gripper + R_gripper @ self.wrist_in_gripper - self.pan_origin) @ self.pan_frame
+        off = self.lift_offset
+        radius = math.hypot(off[0], off[1])
+        phi = np.arctan2(w[:, 1], w[:, 0]) - math.atan2(off[1], off[0])
+        theta = np.clip(phi, self.pan_limits[0], self.pan_limits[1])
+        rho = np.hypot(w[:, 0], w[:, 1])
+        horizontal2 = rho * rho + radius * radius - 2.0 * rho * radius * np.cos(phi - theta)
+        dz = w[:, 2] - off[2]
+        return self.arm_m - np.sqrt(np.maximum(horizontal2, 0.0) + dz * dz)
+
+
+#: Joints of :class:`ArmReach`: the shoulder pan, the shoulder lift and the wrist flex.
+_REACH_JOINTS = ("shoulder_pan_joint", "shoulder_lift_joint", "wrist_flex_joint")
+
+
+@dataclass(frozen=True)
+class _Solid:
+    """One of the hand's collision shapes in the gripper frame: a box (``radius`` 0,
+    ``half`` its half sides) or a cylinder along its z (``radius``, ``half`` = (0, 0, half
+    length)), placed at ``R``, ``t``."""
+
+    R: np.ndarray
+    t: np.ndarray
+    half: np.ndarray
+    radius: float
+
+    def distances(self, points: np.ndarray) -> np.ndarray:
+        """Each point's distance (gripper frame) to the solid, 0 inside."""
+        local = (points - self.t) @ self.R
+        if self.radius == 0.0:
+            out = np.maximum(np.abs(local) - self.half, 0.0)
+            return np.sqrt((out * out).sum(axis=1))
+        radial = np.maximum(np.hypot(local[:, 0], local[:, 1]) - self.radius, 0.0)
+        axial = np.maximum(np.abs(local[:, 2]) - self.half[2], 0.0)
+        return np.hypot(radial, axial)
+
+    @property
+    def bound(self) -> float:
+        """The radius about the solid's centre ``t`` that holds it."""
+        return float(np.linalg.norm(self.half) + self.radius)
 
 
 @dataclass
@@ -432,7 +563,11 @@ class PushPlanner:
         self._shoulder_base = self._T_base_chain[:3, :3] @ shoulder + self._T_base_chain[:3, 3]
         self._tool_in_gripper = np.array([config.push.tool_offset_m, 0.0, 0.0])
         self._ik_config = replace(config.ik, time_budget_s=config.push.ik_time_budget_s)
-        self._hand_points = self._hand_shape_points()
+        self._hand_points, self._hand_solids = self._hand_shapes()
+        self.reach = ArmReach.from_robot(self.robot, self.q_rest)
+        self._octrees: dict = {}  # the last plans' clouds' octrees (_load_obstacles)
+        self._kdtrees: dict = {}  # ... and k-d trees (_hand_clear)
+        self._ik: IKSolver | None = None  # made at the first plan (_fresh_ik)
         self._environment: tuple[Obstacle, ...] = ()
 
     # ------------------------------------------------------------------ public entry points
@@ -567,10 +702,26 @@ class PushPlanner:
             )
             return self._refusal(base, executed, shortened, WORKSPACE, detail, t0, _Counters())
 
-        self._load_obstacles(support, obstacles, target_obstacle, executed * direction)
+        loaded = []
+
+        def load() -> None:  # the collision checker's scene, once a candidate needs it
+            if not loaded:
+                self._load_obstacles(support, obstacles, target_obstacle, executed * direction)
+                loaded.append(True)
+
         counters = _Counters()
-        ik = make_ik(self.chain, self._ik_config)
+        ik = self._fresh_ik()
         best: _Refused | None = None
+        top = max([0.0] + [float(np.max(support.heights(o.points))) for o in obstacles])
+        clouds = [
+            (o, self._kdtree(o.points)) for o in (*self._environment, *obstacles) if not o.is_box
+        ]
+        target_extent = None  # how far the target reaches back along the push, its top
+        if target_obstacle is not None:
+            target_extent = (
+                float(np.max((point - target_obstacle.points) @ direction)),
+                float(np.max(support.heights(target_obstacle.points))),
+            )
         for cand in self._candidates(direction, support.normal, point):
             try:
                 trajectories, line = self._try_candidate(
@@ -588,6 +739,10 @@ class PushPlanner:
                     height,
                     rotation,
                     q_start,
+                    top,
+                    load,
+                    clouds,
+                    target_extent,
                 )
             except _Refused as refused:
                 if best is None or refused.stage > best.stage:
@@ -642,7 +797,7 @@ class PushPlanner:
         q_open = q0.copy()
         q_open[fingers] = np.clip(opening_m, lo, hi)
         self._load_obstacles(support, obstacles, None, np.zeros(3))
-        ik = make_ik(self.chain, self._ik_config)
+        ik = self._fresh_ik()
         counters = _Counters()
         R = T[:3, :3]
         p_grasp = T[:3, 3] + R @ self._tool_in_gripper
@@ -719,11 +874,12 @@ class PushPlanner:
         q = self.q_rest if q is None else q
         return self.robot.configuration(FETCH_UNTUCK_ARM, base=q)
 
-    def _hand_shape_points(self) -> np.ndarray:
+    def _hand_shapes(self) -> tuple[np.ndarray, list[_Solid]]:
         """Points on the hand's collision shapes (box edges and cylinder rims and sides, every
-        centimetre or so) in the gripper_link frame, the fingers as in the rest pose. The
-        stand-off takes the hand's extent below the target's top from them, so the edges
-        that cross that height must be sampled, not only the corners."""
+        centimetre or so) in the gripper_link frame, the fingers as in the rest pose, and
+        the shapes themselves (:class:`_Solid`). The stand-off takes the hand's extent below
+        the target's top from the points, so the edges that cross that height must be
+        sampled, not only the corners."""
         import coal
 
         model = self.robot.model
@@ -733,13 +889,15 @@ class PushPlanner:
         pin.updateGeometryPlacements(model, data, geom, gdata, self.q_rest)
         T_gripper_base = data.oMf[model.getFrameId(FETCH_GRIPPER_FRAME)].inverse()
         ring = np.linspace(0.0, 2.0 * math.pi, 24, endpoint=False)
-        points = []
+        points, solids = [], []
         for gid, obj in enumerate(geom.geometryObjects):
             if model.frames[obj.parentFrame].name not in HAND_LINKS:
                 continue
             shape = obj.geometry
+            M = T_gripper_base * gdata.oMg[gid]
             if isinstance(shape, coal.Box):
                 h = np.asarray(shape.halfSide)
+                solids.append(_Solid(M.rotation.copy(), M.translation.copy(), h.copy(), 0.0))
                 local = []
                 for axis in range(3):  # the 4 edges along each axis
                     n = max(2, int(math.ceil(2 * h[axis] / 0.01)) + 1)
@@ -755,29 +913,61 @@ class PushPlanner:
                 local = np.vstack(local)
             elif isinstance(shape, coal.Cylinder):
                 r, hl = shape.radius, shape.halfLength
+                half = np.array([0.0, 0.0, hl])
+                solids.append(_Solid(M.rotation.copy(), M.translation.copy(), half, float(r)))
                 rim = np.column_stack([r * np.cos(ring), r * np.sin(ring)])
                 zs = np.linspace(-hl, hl, max(2, int(math.ceil(2 * hl / 0.01)) + 1))
                 local = np.vstack([np.column_stack([rim, np.full(len(ring), z)]) for z in zs])
             else:  # the Fetch's hand has boxes and cylinders only
                 continue
-            M = T_gripper_base * gdata.oMg[gid]
             points.append(local @ M.rotation.T + M.translation)
-        return np.vstack(points)
+        return np.vstack(points), solids
+
+    def _kdtree(self, points: np.ndarray) -> cKDTree:
+        """A k-d tree of an obstacle cloud, kept like the octrees (:meth:`_load_obstacles`)."""
+        if len(self._kdtrees) > _OCTREES_KEPT:
+            self._kdtrees.clear()
+        key = _cloud_key(points)
+        tree = self._kdtrees.get(key)
+        if tree is None:
+            tree = self._kdtrees[key] = cKDTree(points)
+        return tree
+
+    def _fresh_ik(self) -> IKSolver:
+        """The planner's IK solver as a new one would be (:meth:`IKSolver.reset`): each plan
+        solves from the same state, so its result depends only on its inputs."""
+        if self._ik is None:
+            self._ik = make_ik(self.chain, self._ik_config)
+        self._ik.reset()
+        return self._ik
 
     def _load_obstacles(self, support, obstacles, target_obstacle, push_offset) -> None:
+        """The support's slab, the environment, the obstacles and the target where the push
+        leaves it, into the collision checker in one rebuild. The clouds' octrees are kept
+        (by the clouds' bytes, up to :data:`_OCTREES_KEPT` of them) for the next plans: a
+        decision plans many candidates against the same clouds, and the same cloud gives the
+        same octree."""
         checker = self.checker
-        checker.clear()
         T_slab = support.T_base_top.copy()
         T_slab[:3, 3] -= support.normal * (support.thickness / 2)
-        checker.add_box(_TABLE, T_slab, [support.size[0], support.size[1], support.thickness])
+        size = [support.size[0], support.size[1], support.thickness]
+        shapes = [(_TABLE, *checker.box_shape(_TABLE, T_slab, size))]
         moved = []
         if target_obstacle is not None:
             moved = [target_obstacle.translated(push_offset, _MOVED)]
+        if len(self._octrees) > _OCTREES_KEPT:
+            self._octrees.clear()
         for obs in list(self._environment) + list(obstacles) + moved:
             if obs.is_box:
-                checker.add_box(obs.name, obs.T_base_box, obs.size)
-            else:
-                checker.add_point_cloud(obs.name, obs.points)
+                shapes.append((obs.name, *checker.box_shape(obs.name, obs.T_base_box, obs.size)))
+                continue
+            points = np.ascontiguousarray(obs.points, dtype=np.float64)
+            key = _cloud_key(points)
+            tree = self._octrees.get(key)
+            if tree is None:
+                tree = self._octrees[key] = checker.cloud_shape(obs.name, points)
+            shapes.append((obs.name, tree, pin.SE3.Identity()))
+        checker.set_obstacles(shapes)
 
     def _candidates(self, direction, normal, point):
         cfg = self.config.push
@@ -831,13 +1021,54 @@ class PushPlanner:
             raise _Refused(stage, UNREACHABLE, f"{what}: IK {result.reason} ({result.detail})")
         return self._unwrap(self.chain.to_robot(result.q, q_prev), q_prev)
 
+    def _within_reach(self, counters, points, rotations, stage, what) -> None:
+        """Refuse (unreachable) when a tool point of ``points`` with its gripper rotation is
+        beyond :attr:`reach` by more than ``reach_margin_m``: no IK could solve it."""
+        if not len(points):
+            return
+        counters.reach += len(points)
+        R = np.asarray(rotations)
+        slack = self.reach.slacks(np.asarray(points) - R @ self._tool_in_gripper, R)
+        worst = int(np.argmin(slack))
+        if slack[worst] < -self.config.push.reach_margin_m:
+            raise _Refused(
+                stage,
+                UNREACHABLE,
+                f"{what}: beyond the arm's reach (the wrist {-slack[worst]:.3f} m too far)",
+            )
+
+    def _hand_clear(self, counters, p_tool, R, clouds) -> None:  # noqa: N803
+        """Refuse (collision) when a point of a cloud of ``clouds`` ((obstacle, k-d tree of
+        its points) pairs) lies within ``collision_margin_m`` of one of the hand's shapes
+        with the tool point at ``p_tool``, gripper rotation ``R``: the octree leaf holding
+        it is that close too, so the full check would find it."""
+        margin = self.config.push.collision_margin_m
+        g = p_tool - R @ self._tool_in_gripper
+        solids = self._hand_solids
+        centres = np.array([g + R @ solid.t for solid in solids])
+        radii = np.array([solid.bound for solid in solids]) + margin
+        for obs, tree in clouds:
+            counters.hand_tests += 1
+            near = tree.query_ball_point(centres, radii, return_sorted=False)
+            for solid, idx in zip(solids, near, strict=True):
+                if idx and float(solid.distances((obs.points[idx] - g) @ R).min()) < margin:
+                    raise _Refused(
+                        0,
+                        COLLISION,
+                        f"the pre-push pose: the hand within {margin:.3f} m of {obs.name}",
+                        hand_only=True,
+                    )
+
     def _check(self, counters, q, ignore, stage, what) -> None:
         counters.checks += 1
         report = self.checker.check(q, ignore=ignore)
         if report.in_collision:
             pairs = list(report.self_pairs) + list(report.obstacle_pairs)
             named = ", ".join(f"{a}-{'the support' if b == _TABLE else b}" for a, b in pairs[:3])
-            raise _Refused(stage, COLLISION, f"{what}: {named}")
+            hand_only = not report.self_pairs and all(
+                link in HAND_LINKS for link, _ in report.obstacle_pairs
+            )
+            raise _Refused(stage, COLLISION, f"{what}: {named}", hand_only)
 
     def _cartesian(self, ik, counters, points, rotations, q0, s0, ignore, stage, what) -> _Path:
         """IK along tool points (after the first, whose configuration is ``q0``)."""
@@ -914,7 +1145,18 @@ class PushPlanner:
         height: float,
         rotation: float,
         q_start: np.ndarray,
+        obstacle_top: float,
+        load_obstacles,
+        clouds,
+        target_extent,
     ):
+        """One orientation candidate's motion, or :class:`_Refused`; ``obstacle_top`` is
+        the tallest obstacle's height above the support (0 without obstacles);
+        ``load_obstacles()`` puts the obstacles into the collision checker (before the first
+        check: a candidate the tests before any IK refuse never needs them); ``clouds``
+        are the cloud obstacles with their k-d trees (:meth:`_hand_clear`);
+        ``target_extent`` is how far the target's points reach back from ``point`` along
+        ``direction`` and their top above the support (None without a target obstacle)."""
         cfg = self.config.push
         normal = support.normal
         R0 = cand.R_base_gripper
@@ -924,11 +1166,7 @@ class PushPlanner:
 
         # 1. Where the tool point starts, and the line.
         if is_target:
-            obj_back = 0.0
-            top = height
-            if target_obstacle is not None:
-                obj_back = float(np.max((point - target_obstacle.points) @ direction))
-                top = float(np.max(support.heights(target_obstacle.points)))
+            obj_back, top = (0.0, height) if target_extent is None else target_extent
             low = hand_up + height < top + cfg.collision_margin_m
             hand_front = float(np.max(hand[low] @ direction)) if low.any() else 0.0
             standoff = obj_back + max(hand_front, 0.0) + cfg.contact_gap_m
@@ -952,8 +1190,7 @@ class PushPlanner:
             line_rots.append(R)
 
         # 2. Heights of the approach: the hand's lowest point above the tallest obstacle.
-        tops = [0.0] + [float(np.max(support.heights(o.points))) for o in obstacles]
-        lift = max(tops) + cfg.approach_clearance_m - float(np.min(hand_up)) - height
+        lift = obstacle_top + cfg.approach_clearance_m - float(np.min(hand_up)) - height
         lift = max(lift, cfg.approach_clearance_m)
         vstep = 3.0 * cfg.line_step_m
         n_up = max(1, int(math.ceil(lift / vstep)))
@@ -965,6 +1202,18 @@ class PushPlanner:
             without_target = (*all_in, *_touched_by_hand(target_obstacle.name))
         back = () if target_obstacle is None else (target_obstacle.name,)
 
+        # Before any IK: every waypoint within the arm's reach (a necessary condition).
+        if cfg.reach_prefilter:
+            down_points = [line_points[0] + normal * u for u in ups]
+            up_points = [line_points[-1] + normal * u for u in ups]
+            for stage, what, points, rotations in (
+                (0, "the pre-push pose", line_points[:1], line_rots[:1]),
+                (1, "the push line", line_points[1:], line_rots[1:]),
+                (2, "the descent", down_points[1:], [R0] * (len(ups) - 1)),
+                (3, "the retract", up_points[1:], [line_rots[-1]] * (len(ups) - 1)),
+            ):
+                self._within_reach(counters, points, rotations, stage, what)
+
         # A quick test before any IK: the hand's shape at the pre-push pose inside another
         # box means a collision (the full check below catches the rest).
         hand_at_start = hand + line_points[0]
@@ -972,7 +1221,13 @@ class PushPlanner:
             if obs.is_box and obs is not target_obstacle and _inside_box(hand_at_start, obs):
                 raise _Refused(0, COLLISION, f"the pre-push pose: the hand inside {obs.name}")
 
+        # Before any IK: the hand at the pre-push pose clear of the clouds (the pose alone
+        # decides where the hand is: no arm configuration avoids a point inside it).
+        if cfg.hand_prefilter:
+            self._hand_clear(counters, line_points[0], R0, clouds)
+
         # 3. The pre-push pose: IK from the rest pose first, then random seeds.
+        load_obstacles()
         q_pre, last = None, None
         for attempt in range(cfg.ik_attempts):
             # The rest pose first; then the solver's own random restarts (seed None).
@@ -993,6 +1248,8 @@ class PushPlanner:
             except _Refused as refused:
                 last = refused
                 if refused.reason != COLLISION:  # the solver already restarted at random
+                    break
+                if refused.hand_only and cfg.hand_prefilter:  # no other solution helps
                     break
                 continue
             q_pre = q

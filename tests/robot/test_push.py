@@ -5,6 +5,7 @@ determinism."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -284,3 +285,102 @@ def test_grasp_plans(planner):
     low[:3, 3] = [0.68, 0.0, TABLE_Z - 0.02]  # the fingers would go through the table
     refused = planner.plan_grasp(low, support, [block], target_name="block")
     assert not refused.ok and refused.reason == COLLISION
+
+
+# ---------------------------------------------------------------- the tests before any IK
+
+
+def _planner_with(robot, q_rest, **push) -> PushPlanner:
+    """A planner with ``push`` settings, its clouds' octree leaves as fine as the closed
+    loop's (5 mm, its obstacle_spacing_m)."""
+    cfg = RobotConfig()
+    collision = replace(cfg.collision, cloud_resolution_m=0.005)
+    return PushPlanner(
+        q_rest, robot, replace(cfg, push=replace(cfg.push, **push), collision=collision)
+    )
+
+
+def solid_cloud(obstacle: Obstacle, spacing=0.005) -> Obstacle:
+    """A box obstacle as the closed loop sees objects: a cloud filling its volume."""
+    axes = [np.arange(-s / 2, s / 2 + 1e-9, spacing) for s in obstacle.size]
+    grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    T = obstacle.T_base_box
+    return Obstacle.cloud(obstacle.name, grid @ T[:3, :3].T + T[:3, 3])
+
+
+def test_the_reach_bound_holds_for_every_configuration(planner):
+    """ArmReach is a necessary condition: the gripper's pose of any joint configuration
+    passes it (slack >= 0); a pose beyond the arm by a few centimetres fails it."""
+    rng = np.random.default_rng(7)
+    chain, reach = planner.chain, planner.reach
+    T_base_chain = chain.T_root_base
+    slacks = []
+    for _ in range(2000):
+        T = T_base_chain @ chain.T_base_tip(chain.random_configuration(rng))
+        slacks.append(reach.slack(T[:3, 3], T[:3, :3]))
+    assert min(slacks) > -1e-9
+    assert reach.arm_m == pytest.approx(0.219 + 0.133 + 0.197 + 0.1245)  # the URDF's links
+    down = np.column_stack([[0, 0, -1.0], [0, 1, 0], [1, 0, 0]])  # pointing down
+    assert reach.slack(np.array([1.3, 0.0, TABLE_Z + 0.2]), down) < -0.05
+
+
+def test_a_push_out_of_reach_is_refused_without_an_ik_solve(robot, planner):
+    far = table(centre=(1.6, 0.0), size=(0.6, 1.0))
+    target = box("far", 1.6, 0.0)
+    kwargs = dict(target=target.centroid, target_name="far")
+    plan = planner.plan(0.0, far, [target], **kwargs)
+    assert not plan.ok and plan.reason == UNREACHABLE
+    assert "pre-push" in plan.detail and "beyond the arm's reach" in plan.detail
+    assert plan.ik_solves == 0 and plan.collision_checks == 0
+    # Without the test the IK refuses it all the same, after solving.
+    off = _planner_with(robot, planner.q_rest, reach_prefilter=False)
+    plain = off.plan(0.0, far, [target], **kwargs)
+    assert not plain.ok and plain.reason == UNREACHABLE and plain.ik_solves > 0
+    # A push from within reach whose line ends beyond it (along +x, 0.3 m): refused at
+    # the line, still before any IK.
+    edge = table(centre=(1.05, 0.0), size=(0.8, 1.0))
+    near = box("near", 0.95, 0.0)
+    plan = planner.plan(0.0, edge, [near], target=near.centroid, target_name="near", distance=0.3)
+    assert not plan.ok and plan.reason == UNREACHABLE and plan.ik_solves == 0, plan.detail
+
+
+def test_a_hand_start_inside_a_neighbour_cloud_is_refused_without_an_ik_solve(robot, planner):
+    """A tall neighbour cloud right behind the target: the hand cannot come down there,
+    whatever the arm does, and the planner says so before solving any IK; without the test
+    the full checks find the same collision after IK solves."""
+    support = table()
+    target = solid_cloud(box("tea", 0.7, 0.0))
+    wall = solid_cloud(box("wall", 0.7 - 0.04 - 0.05, 0.0, size=(0.1, 0.3, 0.25)))
+    kwargs = dict(target=target.centroid, target_name="tea")
+    plan = _planner_with(robot, planner.q_rest).plan(0.0, support, [target, wall], **kwargs)
+    assert not plan.ok and plan.reason == COLLISION and "wall" in plan.detail, plan.detail
+    assert plan.ik_solves == 0 and plan.collision_checks == 0
+    off = _planner_with(robot, planner.q_rest, hand_prefilter=False)
+    plain = off.plan(0.0, support, [target, wall], **kwargs)
+    assert not plain.ok and plain.reason == COLLISION and "wall" in plain.detail
+    assert plain.ik_solves > 0 and plain.collision_checks > 0
+
+
+def test_the_tests_before_ik_do_not_change_an_accepted_plan(robot, planner):
+    """A reachable push between clouds: planned by the same planner twice (its octrees and
+    IK solver kept), by a new one, and with both tests off, the same motion."""
+    support = table()
+    target = solid_cloud(box("tea", 0.7, -0.08))
+    neighbour = solid_cloud(box("cracker", 0.7, 0.06, size=(0.07, 0.16, 0.2)))
+    kwargs = dict(target=target.centroid, target_name="tea")
+    fine = _planner_with(robot, planner.q_rest)
+    plans = [
+        p.plan(0.0, support, [target, neighbour], **kwargs)
+        for p in (
+            fine,
+            fine,
+            _planner_with(robot, planner.q_rest),
+            _planner_with(robot, planner.q_rest, reach_prefilter=False, hand_prefilter=False),
+        )
+    ]
+    assert all(p.ok for p in plans), [p.detail for p in plans]
+    for other in plans[1:]:
+        assert other.candidate == plans[0].candidate
+        assert other.ik_solves == plans[0].ik_solves
+        for a, b in zip(plans[0].trajectories, other.trajectories, strict=True):
+            np.testing.assert_array_equal(a.q, b.q)
