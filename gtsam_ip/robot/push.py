@@ -521,6 +521,13 @@ class _Solid:
         """The radius about the solid's centre ``t`` that holds it."""
         return float(np.linalg.norm(self.half) + self.radius)
 
+    @property
+    def inner(self) -> float:
+        """The radius about the solid's centre ``t`` that it holds."""
+        if self.radius == 0.0:
+            return float(np.min(self.half))
+        return float(min(self.radius, self.half[2]))
+
 
 @dataclass
 class _Path:
@@ -713,9 +720,14 @@ class PushPlanner:
         ik = self._fresh_ik()
         best: _Refused | None = None
         top = max([0.0] + [float(np.max(support.heights(o.points))) for o in obstacles])
-        clouds = [
-            (o, self._kdtree(o.points)) for o in (*self._environment, *obstacles) if not o.is_box
-        ]
+        made: dict[str, list] = {}
+
+        def clouds() -> list:  # the cloud obstacles and their k-d trees, once needed
+            if "clouds" not in made:
+                everything = (*self._environment, *obstacles)
+                made["clouds"] = [(o, self._kdtree(o.points)) for o in everything if not o.is_box]
+            return made["clouds"]
+
         target_extent = None  # how far the target reaches back along the push, its top
         if target_obstacle is not None:
             target_extent = (
@@ -1046,18 +1058,29 @@ class PushPlanner:
         g = p_tool - R @ self._tool_in_gripper
         solids = self._hand_solids
         centres = np.array([g + R @ solid.t for solid in solids])
+        inner = np.array([solid.inner for solid in solids]) + margin
         radii = np.array([solid.bound for solid in solids]) + margin
+
+        def refuse(obs):
+            return _Refused(
+                0,
+                COLLISION,
+                f"the pre-push pose: the hand within {margin:.3f} m of {obs.name}",
+                hand_only=True,
+            )
+
+        # First the nearest point to each shape's centre: inside its inscribed ball (grown
+        # by the margin) is a hit at once (a hand inside a neighbour finds one there).
         for obs, tree in clouds:
             counters.hand_tests += 1
+            nearest, _ = tree.query(centres, k=1, distance_upper_bound=float(inner.max()))
+            if np.any(nearest < inner):
+                raise refuse(obs)
+        for obs, tree in clouds:
             near = tree.query_ball_point(centres, radii, return_sorted=False)
             for solid, idx in zip(solids, near, strict=True):
                 if idx and float(solid.distances((obs.points[idx] - g) @ R).min()) < margin:
-                    raise _Refused(
-                        0,
-                        COLLISION,
-                        f"the pre-push pose: the hand within {margin:.3f} m of {obs.name}",
-                        hand_only=True,
-                    )
+                    raise refuse(obs)
 
     def _check(self, counters, q, ignore, stage, what) -> None:
         counters.checks += 1
@@ -1153,8 +1176,8 @@ class PushPlanner:
         """One orientation candidate's motion, or :class:`_Refused`; ``obstacle_top`` is
         the tallest obstacle's height above the support (0 without obstacles);
         ``load_obstacles()`` puts the obstacles into the collision checker (before the first
-        check: a candidate the tests before any IK refuse never needs them); ``clouds``
-        are the cloud obstacles with their k-d trees (:meth:`_hand_clear`);
+        check: a candidate the tests before any IK refuse never needs them); ``clouds()``
+        gives the cloud obstacles with their k-d trees (:meth:`_hand_clear`);
         ``target_extent`` is how far the target's points reach back from ``point`` along
         ``direction`` and their top above the support (None without a target obstacle)."""
         cfg = self.config.push
@@ -1224,7 +1247,7 @@ class PushPlanner:
         # Before any IK: the hand at the pre-push pose clear of the clouds (the pose alone
         # decides where the hand is: no arm configuration avoids a point inside it).
         if cfg.hand_prefilter:
-            self._hand_clear(counters, line_points[0], R0, clouds)
+            self._hand_clear(counters, line_points[0], R0, clouds())
 
         # 3. The pre-push pose: IK from the rest pose first, then random seeds.
         load_obstacles()
