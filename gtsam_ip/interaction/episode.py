@@ -400,18 +400,29 @@ class EpisodeRunner:
 
     # ------------------------------------------------------------------ pushes
     @staticmethod
-    def _obstacles(scene: SceneEstimate, target: str, part: int | None) -> list[Obstacle]:
+    def _obstacles(
+        scene: SceneEstimate, target: str, part: int | None, made: dict | None = None
+    ) -> list[Obstacle]:
         """Every hypothesis' volume; of the target only its proposal ``part`` (the other
         proposals an obstacle of their own, ``"<id> rest"``): the planner leaves the target
-        out where the hand touches it."""
+        out where the hand touches it. ``made`` keeps the obstacles between calls (one
+        decision's candidates share them; the planner then hashes each cloud once)."""
+        made = {} if made is None else made
         out = []
         for h in scene.hypotheses:
             if h.id != target or part is None or len(h.parts) <= 1:
-                out.append(Obstacle.cloud(h.id, h.solid_base))
+                if h.id not in made:
+                    made[h.id] = Obstacle.cloud(h.id, h.solid_base)
+                out.append(made[h.id])
                 continue
-            out.append(Obstacle.cloud(h.id, h.parts[part]))
-            rest = [p for k, p in enumerate(h.parts) if k != part]
-            out.append(Obstacle.cloud(f"{h.id} rest", np.vstack(rest)))
+            key = (h.id, part)
+            if key not in made:
+                rest = [p for k, p in enumerate(h.parts) if k != part]
+                made[key] = (
+                    Obstacle.cloud(h.id, h.parts[part]),
+                    Obstacle.cloud(f"{h.id} rest", np.vstack(rest)),
+                )
+            out.extend(made[key])
         return out
 
     def _push(self, scene: SceneEstimate, candidates: list[PushCandidate], clock: _Clock):
@@ -421,13 +432,14 @@ class EpisodeRunner:
         tried = 0
         last = None
         refused: list[tuple[PushCandidate, str]] = []  # this decision's refusals
+        made: dict = {}  # the decision's obstacles (_obstacles)
         for cand in candidates:
             if tried >= cfg.push_candidates:
                 break
             if any(_like_refused(cand, r, detail, cfg) for r, detail in refused):
                 continue  # the planner refused one like it a moment ago: skip, not plan
             tried += 1
-            obstacles = self._obstacles(scene, cand.hypothesis, cand.part)
+            obstacles = self._obstacles(scene, cand.hypothesis, cand.part, made)
             common = dict(
                 target_name=cand.hypothesis,
                 distance=cfg.push_distance_m if cand.distance_m is None else cand.distance_m,

@@ -274,6 +274,27 @@ def _cloud_key(points: np.ndarray) -> tuple:
     return points.shape, hashlib.blake2b(points.tobytes(), digest_size=16).digest()
 
 
+class _CloudKeys:
+    """:func:`_cloud_key` of the clouds the planner was given, remembered by the array
+    object (held, so that its id is not reused) for the next plans of a decision, whose
+    obstacles are the same arrays: a cloud is hashed once, not once per candidate.
+    Obstacle points are not expected to change in place."""
+
+    def __init__(self, kept: int):
+        self.kept = kept
+        self._keys: dict[int, tuple[np.ndarray, tuple]] = {}
+
+    def __call__(self, points: np.ndarray) -> tuple:
+        entry = self._keys.get(id(points))
+        if entry is not None and entry[0] is points:
+            return entry[1]
+        if len(self._keys) > self.kept:
+            self._keys.clear()
+        key = _cloud_key(points)
+        self._keys[id(points)] = (points, key)
+        return key
+
+
 def potential_direction(
     target: np.ndarray,
     others: np.ndarray,
@@ -574,6 +595,7 @@ class PushPlanner:
         self.reach = ArmReach.from_robot(self.robot, self.q_rest)
         self._octrees: dict = {}  # the last plans' clouds' octrees (_load_obstacles)
         self._kdtrees: dict = {}  # ... and k-d trees (_hand_clear)
+        self._cloud_key = _CloudKeys(_OCTREES_KEPT)
         self._ik: IKSolver | None = None  # made at the first plan (_fresh_ik)
         self._environment: tuple[Obstacle, ...] = ()
 
@@ -939,7 +961,7 @@ class PushPlanner:
         """A k-d tree of an obstacle cloud, kept like the octrees (:meth:`_load_obstacles`)."""
         if len(self._kdtrees) > _OCTREES_KEPT:
             self._kdtrees.clear()
-        key = _cloud_key(points)
+        key = self._cloud_key(points)
         tree = self._kdtrees.get(key)
         if tree is None:
             tree = self._kdtrees[key] = cKDTree(points)
@@ -973,11 +995,10 @@ class PushPlanner:
             if obs.is_box:
                 shapes.append((obs.name, *checker.box_shape(obs.name, obs.T_base_box, obs.size)))
                 continue
-            points = np.ascontiguousarray(obs.points, dtype=np.float64)
-            key = _cloud_key(points)
+            key = self._cloud_key(obs.points)
             tree = self._octrees.get(key)
             if tree is None:
-                tree = self._octrees[key] = checker.cloud_shape(obs.name, points)
+                tree = self._octrees[key] = checker.cloud_shape(obs.name, obs.points)
             shapes.append((obs.name, tree, pin.SE3.Identity()))
         checker.set_obstacles(shapes)
 
@@ -1033,20 +1054,29 @@ class PushPlanner:
             raise _Refused(stage, UNREACHABLE, f"{what}: IK {result.reason} ({result.detail})")
         return self._unwrap(self.chain.to_robot(result.q, q_prev), q_prev)
 
-    def _within_reach(self, counters, points, rotations, stage, what) -> None:
-        """Refuse (unreachable) when a tool point of ``points`` with its gripper rotation is
-        beyond :attr:`reach` by more than ``reach_margin_m``: no IK could solve it."""
-        if not len(points):
-            return
-        counters.reach += len(points)
-        R = np.asarray(rotations)
-        slack = self.reach.slacks(np.asarray(points) - R @ self._tool_in_gripper, R)
-        worst = int(np.argmin(slack))
-        if slack[worst] < -self.config.push.reach_margin_m:
+    def _within_reach(self, counters, stages) -> None:
+        """Refuse (unreachable) at the first of ``stages`` ((stage, what, tool points,
+        their gripper rotations: one each, or one for all)) with a waypoint beyond
+        :attr:`reach` by more than ``reach_margin_m``: no IK could solve it."""
+        points, rotations, owner = [], [], []
+        for k, (_, _, p, R) in enumerate(stages):
+            n = len(p)
+            points.append(np.asarray(p).reshape(n, 3))
+            R = np.asarray(R).reshape(-1, 3, 3)
+            rotations.append(np.broadcast_to(R, (n, 3, 3)) if len(R) == 1 else R)
+            owner += [k] * n
+        P, R = np.concatenate(points), np.concatenate(rotations)
+        counters.reach += len(P)
+        slack = self.reach.slacks(P - R @ self._tool_in_gripper, R)
+        bad = np.flatnonzero(slack < -self.config.push.reach_margin_m)
+        if len(bad):
+            k = owner[int(bad[0])]
+            stage, what = stages[k][0], stages[k][1]
+            worst = -float(slack[[i for i in bad if owner[i] == k]].min())
             raise _Refused(
                 stage,
                 UNREACHABLE,
-                f"{what}: beyond the arm's reach (the wrist {-slack[worst]:.3f} m too far)",
+                f"{what}: beyond the arm's reach (the wrist {worst:.3f} m too far)",
             )
 
     def _hand_clear(self, counters, p_tool, R, clouds) -> None:  # noqa: N803
@@ -1227,15 +1257,16 @@ class PushPlanner:
 
         # Before any IK: every waypoint within the arm's reach (a necessary condition).
         if cfg.reach_prefilter:
-            down_points = [line_points[0] + normal * u for u in ups]
-            up_points = [line_points[-1] + normal * u for u in ups]
-            for stage, what, points, rotations in (
-                (0, "the pre-push pose", line_points[:1], line_rots[:1]),
-                (1, "the push line", line_points[1:], line_rots[1:]),
-                (2, "the descent", down_points[1:], [R0] * (len(ups) - 1)),
-                (3, "the retract", up_points[1:], [line_rots[-1]] * (len(ups) - 1)),
-            ):
-                self._within_reach(counters, points, rotations, stage, what)
+            rise = normal * ups[1:, None]
+            self._within_reach(
+                counters,
+                (
+                    (0, "the pre-push pose", line_points[:1], line_rots[:1]),
+                    (1, "the push line", line_points[1:], line_rots[1:]),
+                    (2, "the descent", line_points[0] + rise, [R0]),
+                    (3, "the retract", line_points[-1] + rise, [line_rots[-1]]),
+                ),
+            )
 
         # A quick test before any IK: the hand's shape at the pre-push pose inside another
         # box means a collision (the full check below catches the rest).
