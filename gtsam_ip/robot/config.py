@@ -339,11 +339,12 @@ class PushConfig(ConfigSection):
     )
     reach_prefilter: bool = bounded(
         True,
-        doc="Before any IK, refuse an orientation candidate one of whose waypoints (the "
-        "pre-push pose, the push line, the descent and the retract) the arm cannot reach: "
-        "its wrist-flex joint beyond the upper arm and forearm's length of the furthest "
-        "place the shoulder pan can carry the shoulder (gtsam_ip.robot.push.ArmReach, a "
-        "necessary condition read from the URDF). Off: every candidate goes to the IK.",
+        doc="Before a waypoint's IK (the pre-push pose, the push line, the descent, the "
+        "retract; a grasp's reach and lift), refuse it when the arm cannot reach it: its "
+        "wrist-flex joint beyond the upper arm and forearm's length of the nearest place "
+        "the shoulder pan can carry the shoulder (gtsam_ip.robot.push.ArmReach, a necessary "
+        "condition read from the URDF), where the IK would fail after all its restarts. "
+        "Off: every waypoint goes to the IK.",
     )
     hand_prefilter: bool = bounded(
         True,

@@ -53,17 +53,17 @@ or with no candidate whose motion is reachable and collision-free, is refused
 The trajectories (:mod:`gtsam_ip.robot.trajectory`) are timed within the URDF's velocity
 limits (scaled by ``MotionConfig.velocity_scale``) and ``MotionConfig``'s acceleration limits;
 the push line at ``speed_mps``, the vertical moves at ``MotionConfig.vertical_speed``.
-Before any IK, two tests refuse an orientation candidate that could not pass, at the cost
-of a few multiplications instead of IK solves (in clutter most candidates are refused): every
-waypoint (pre-push pose, line, descent, retract) within the arm's reach (:class:`ArmReach`:
-the wrist-flex joint within the upper arm and forearm's length of where the shoulder pan can
-put the shoulder; ``PushConfig.reach_prefilter``), and no point of an obstacle cloud within
-``collision_margin_m`` of the hand's shapes at the pre-push pose (``hand_prefilter``; the
-gripper's pose alone places the hand). A pre-push pose whose full check finds only the
-hand's links touching obstacles is not solved again from other seeds. Both tests are
-necessary conditions, so they refuse nothing the IK and the checks would accept; skipping
-solves does shift the solver's later restarts (below), so an episode may still take another
-path.
+Cheap tests refuse, in a few multiplications instead of IK solves, what could not pass (in
+clutter most candidates are refused): before each waypoint's IK, the waypoint within the
+arm's reach (:class:`ArmReach`: the wrist-flex joint within the upper arm and forearm's
+length of where the shoulder pan can put the shoulder; ``PushConfig.reach_prefilter``; the
+IK would fail there, so the refusal's stage and reason are the same), and before the
+pre-push pose's IK no point of an obstacle cloud within ``collision_margin_m`` of the hand's
+shapes there (``hand_prefilter``; the gripper's pose alone places the hand). A pre-push pose
+whose full check finds only the hand's links touching obstacles is not solved again from
+other seeds. Both tests are necessary conditions, so they refuse nothing the IK and the
+checks would accept; skipping solves does shift the solver's later restarts (below), so an
+episode may still take another path.
 
 Planning is deterministic: each plan solves with the planner's IK solver brought back to its
 initial state (seeded restarts, :meth:`~gtsam_ip.robot.ik.IKSolver.reset`), so its result
@@ -1054,29 +1054,24 @@ class PushPlanner:
             raise _Refused(stage, UNREACHABLE, f"{what}: IK {result.reason} ({result.detail})")
         return self._unwrap(self.chain.to_robot(result.q, q_prev), q_prev)
 
-    def _within_reach(self, counters, stages) -> None:
-        """Refuse (unreachable) at the first of ``stages`` ((stage, what, tool points,
-        their gripper rotations: one each, or one for all)) with a waypoint beyond
-        :attr:`reach` by more than ``reach_margin_m``: no IK could solve it."""
-        points, rotations, owner = [], [], []
-        for k, (_, _, p, R) in enumerate(stages):
-            n = len(p)
-            points.append(np.asarray(p).reshape(n, 3))
-            R = np.asarray(R).reshape(-1, 3, 3)
-            rotations.append(np.broadcast_to(R, (n, 3, 3)) if len(R) == 1 else R)
-            owner += [k] * n
-        P, R = np.concatenate(points), np.concatenate(rotations)
+    def _reach_slacks(self, counters, points, rotations) -> np.ndarray:
+        """:meth:`ArmReach.slacks` of tool points with their gripper rotations."""
+        P = np.asarray(points).reshape(-1, 3)
+        R = np.asarray(rotations).reshape(-1, 3, 3)
         counters.reach += len(P)
-        slack = self.reach.slacks(P - R @ self._tool_in_gripper, R)
-        bad = np.flatnonzero(slack < -self.config.push.reach_margin_m)
-        if len(bad):
-            k = owner[int(bad[0])]
-            stage, what = stages[k][0], stages[k][1]
-            worst = -float(slack[[i for i in bad if owner[i] == k]].min())
+        return self.reach.slacks(P - R @ self._tool_in_gripper, R)
+
+    def _within_reach(self, counters, points, rotations, stage, what, slacks=None) -> None:
+        """Refuse (unreachable) when a tool point of ``points`` with its gripper rotation
+        (``slacks``: their :meth:`_reach_slacks`, when known) is beyond :attr:`reach` by more
+        than ``reach_margin_m``: no IK could solve it."""
+        slack = self._reach_slacks(counters, points, rotations) if slacks is None else slacks
+        worst = float(np.min(slack))
+        if worst < -self.config.push.reach_margin_m:
             raise _Refused(
                 stage,
                 UNREACHABLE,
-                f"{what}: beyond the arm's reach (the wrist {worst:.3f} m too far)",
+                f"{what}: beyond the arm's reach (the wrist {-worst:.3f} m too far)",
             )
 
     def _hand_clear(self, counters, p_tool, R, clouds) -> None:  # noqa: N803
@@ -1128,7 +1123,15 @@ class PushPlanner:
         cfg = self.config.push
         path = _Path([q0], [s0])
         q_prev, s = q0, s0
+        # Each waypoint within the arm's reach before its IK (which would fail there).
+        slacks = None
+        if cfg.reach_prefilter and len(points) > 1:
+            slacks = self._reach_slacks(counters, points[1:], rotations[1:])
         for k in range(1, len(points)):
+            if slacks is not None:
+                self._within_reach(
+                    counters, points[k], rotations[k], stage, what, slacks[k - 1 : k]
+                )
             q = self._solve(ik, counters, points[k], rotations[k], q_prev, stage, what)
             jump = np.max(np.abs(q - q_prev))
             if jump > cfg.max_joint_step_rad:
@@ -1256,24 +1259,17 @@ class PushPlanner:
         back = () if target_obstacle is None else (target_obstacle.name,)
 
         # Before any IK: every waypoint within the arm's reach (a necessary condition).
-        if cfg.reach_prefilter:
-            rise = normal * ups[1:, None]
-            self._within_reach(
-                counters,
-                (
-                    (0, "the pre-push pose", line_points[:1], line_rots[:1]),
-                    (1, "the push line", line_points[1:], line_rots[1:]),
-                    (2, "the descent", line_points[0] + rise, [R0]),
-                    (3, "the retract", line_points[-1] + rise, [line_rots[-1]]),
-                ),
-            )
-
         # A quick test before any IK: the hand's shape at the pre-push pose inside another
         # box means a collision (the full check below catches the rest).
         hand_at_start = hand + line_points[0]
         for obs in (*obstacles, *self._environment):
             if obs.is_box and obs is not target_obstacle and _inside_box(hand_at_start, obs):
                 raise _Refused(0, COLLISION, f"the pre-push pose: the hand inside {obs.name}")
+
+        # Before any IK, where the pre-push pose's would fail: within the arm's reach (a
+        # necessary condition; _cartesian tests the other waypoints before their IK).
+        if cfg.reach_prefilter:
+            self._within_reach(counters, line_points[:1], line_rots[:1], 0, "the pre-push pose")
 
         # Before any IK: the hand at the pre-push pose clear of the clouds (the pose alone
         # decides where the hand is: no arm configuration avoids a point inside it).

@@ -337,11 +337,16 @@ def test_a_push_out_of_reach_is_refused_without_an_ik_solve(robot, planner):
     plain = off.plan(0.0, far, [target], **kwargs)
     assert not plain.ok and plain.reason == UNREACHABLE and plain.ik_solves > 0
     # A push from within reach whose line ends beyond it (along +x, 0.3 m): refused at
-    # the line, still before any IK.
+    # the line, its waypoints beyond the bound never solved; the planner without the test
+    # solves (and fails) them.
     edge = table(centre=(1.05, 0.0), size=(0.8, 1.0))
     near = box("near", 0.95, 0.0)
-    plan = planner.plan(0.0, edge, [near], target=near.centroid, target_name="near", distance=0.3)
-    assert not plan.ok and plan.reason == UNREACHABLE and plan.ik_solves == 0, plan.detail
+    kwargs = dict(target=near.centroid, target_name="near", distance=0.3)
+    plan = planner.plan(0.0, edge, [near], **kwargs)
+    assert not plan.ok and plan.reason == UNREACHABLE and "push line" in plan.detail
+    plain = off.plan(0.0, edge, [near], **kwargs)
+    assert not plain.ok and plain.reason == UNREACHABLE and "push line" in plain.detail
+    assert plan.ik_solves < plain.ik_solves, (plan.ik_solves, plain.ik_solves)
 
 
 def test_a_hand_start_inside_a_neighbour_cloud_is_refused_without_an_ik_solve(robot, planner):
