@@ -34,6 +34,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -170,6 +171,7 @@ class AntipodalGrasps(GraspDetector):
         gripper: GripperGeometry,
         obstacle_points: np.ndarray | None = None,
         seed: int = 0,
+        accept: Callable[[GraspCandidate], bool] | None = None,
     ) -> list[GraspCandidate]:
         cfg = self.config
         points = np.asarray(points_base, dtype=np.float64).reshape(-1, 3)
@@ -216,6 +218,10 @@ class AntipodalGrasps(GraspDetector):
                 found += _evaluate(
                     cloud[i], n, axis, thetas, local, local_n, obs, support, gripper, cfg, stats
                 )
+        if accept is not None:  # before the cut to max_candidates (GraspDetector.propose)
+            accepted = [c for c in found if accept(c)]
+            stats["not accepted"] = len(found) - len(accepted)
+            found = accepted
         found.sort(key=lambda c: (-c.score, -c.points, tuple(c.sample)))
         self.last_stats = dict(stats, kept=len(found))
         return _suppress(found, cfg)[: cfg.max_candidates]

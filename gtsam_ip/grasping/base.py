@@ -6,6 +6,7 @@ geometry alone; a learned detector drops in beside it by implementing :class:`Gr
 from __future__ import annotations
 
 import abc
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -67,7 +68,10 @@ class GraspDetector(abc.ABC):
         gripper: GripperGeometry,
         obstacle_points: np.ndarray | None = None,
         seed: int = 0,
+        accept: Callable[[GraspCandidate], bool] | None = None,
     ) -> list[GraspCandidate]:
         """Candidates on ``points_base`` (the object's cloud, base frame), best first: none
         whose hand meets the cloud, ``obstacle_points`` (other objects' clouds) or the
-        support. Deterministic for a given ``seed``."""
+        support, and only those ``accept`` (when given: e.g. the arm's side) takes, tested
+        before the ranking is cut to the most candidates returned, so that the cut keeps
+        candidates the caller can use. Deterministic for a given ``seed``."""

@@ -526,24 +526,29 @@ class EpisodeRunner:
             points, _ = mirror_completion(points, scene.support, camera)
         others = [o.points_base for o in scene.hypotheses if o.id != h.id]
         obstacle_points = np.vstack(others) if others else None
-        found = self.detector.propose(
-            points, scene.support, self.gripper, obstacle_points, seed=self.seed
-        )
         # The arm's workspace: the hand comes from the arm's side (its approach away from
-        # the arm's first joint, within grasp_max_approach_rad of that line), never towards it.
+        # the arm's first joint, within grasp_max_approach_rad of that line), never towards
+        # it. The detector tests it before it cuts its ranking to its most candidates.
         centre = self.planner.reach_centre_base
         limit = math.cos(self.config.grasp_max_approach_rad)
-        out = []
-        for c in found:
+
+        def from_the_arms_side(c: GraspCandidate) -> bool:
             u = c.T_base_hand[:3, 3] - centre
-            if c.approach @ (u / np.linalg.norm(u)) >= limit:
-                out.append(c)
+            return bool(c.approach @ (u / np.linalg.norm(u)) >= limit)
+
+        out = self.detector.propose(
+            points,
+            scene.support,
+            self.gripper,
+            obstacle_points,
+            seed=self.seed,
+            accept=from_the_arms_side,
+        )
         log.debug(
-            "grasp proposals on %s: %d points, %d candidates, %d from the arm's side; "
+            "grasp proposals on %s: %d points, %d candidates from the arm's side; "
             "hand poses dropped by reason: %s",
             h.id,
             len(points),
-            len(found),
             len(out),
             getattr(self.detector, "last_stats", {}),
         )

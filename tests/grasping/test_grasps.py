@@ -173,3 +173,18 @@ def test_stray_points_around_a_can_do_not_keep_the_fingers_from_its_axis(gripper
     assert abs(y) < 0.005
     x, _, _ = axis_in_hand(GraspConfig(outlier_neighbours=0))
     assert x > gripper.fingertip_x  # without it: the axis beyond the fingertips
+
+
+def test_accept_is_applied_before_the_cut_to_max_candidates(gripper):
+    # Only side grasps accepted (no approach from above) and at most 3 returned: 3 side
+    # grasps come back, not what is left of the best 3 once the top-down ones go.
+    cloud = box_cloud((0.8, 0.0), (0.06, 0.08, 0.12))
+    cfg = GraspConfig(max_candidates=3, top_down_weight=1.0)
+    best = AntipodalGrasps(cfg).propose(cloud, table(), gripper)
+    assert len(best) == 3 and all(c.approach[2] < -0.7 for c in best)
+
+    def side(c):
+        return abs(c.approach[2]) < 0.3
+
+    sides = AntipodalGrasps(cfg).propose(cloud, table(), gripper, accept=side)
+    assert len(sides) == 3 and all(side(c) for c in sides)
