@@ -1,11 +1,14 @@
 """Geometric grasp proposals on a point cloud, in the spirit of GPD's candidate generator
 (ten Pas et al., IJRR 2017), ranked by an antipodal score instead of a learned classifier.
 
-1. The cloud is voxelised (``voxel_m``), its statistical outliers removed (open3d;
-   ``outlier_neighbours``, ``outlier_std_ratio``: stray depth at silhouettes and the
-   surface of a keyframe slightly off would stop a finger short of the object's widest
-   part) and its normals estimated (open3d, a hybrid radius/k search), each turned away
-   from the cloud's centroid (objects are seen from outside).
+1. The cloud is voxelised (``voxel_m``), its isolated points removed (open3d's radius
+   outlier removal: fewer than ``outlier_min_neighbours`` others within
+   ``outlier_radius_voxels`` voxels; stray depth at silhouettes and the surface of a
+   keyframe slightly off, 1-2 cm outside the object, would stop a finger short of its
+   widest part, while a sparsely seen face's points lie within a few voxels of each other
+   and stay; the statistical removal, ``outlier_neighbours``, is off by default: it thinned
+   such faces away) and its normals estimated (open3d, a hybrid radius/k search), each
+   turned away from the cloud's centroid (objects are seen from outside).
 2. ``samples`` points are drawn (seeded). At each, the neighbours' normals within
    ``frame_radius_m`` give a local frame: the summed outer products' eigenvector of the
    largest eigenvalue is the surface normal, the smallest the axis of minimum curvature
@@ -54,12 +57,30 @@ class GraspConfig(ConfigSection):
     where it has one."""
 
     voxel_m: float = bounded(0.004, 0.0005, 0.05, doc="Voxel size the cloud is thinned to (m).")
+    outlier_radius_voxels: float = bounded(
+        2.5,
+        0.0,
+        100.0,
+        doc="Radius outlier removal on the thinned cloud (open3d): a point with fewer than "
+        "outlier_min_neighbours others within this many voxels (voxel_m) goes. Stray depth "
+        "1-2 cm outside an object (a keyframe slightly off, mixed pixels at a silhouette) "
+        "stands alone and would stop a finger short of the object's widest part; a sparsely "
+        "seen face's points lie within a few voxels of each other and stay (measured on "
+        "three_objects' models, seed 0: every point of the three objects' surfaces kept, "
+        "where the statistical removal took 23-40 % of the cereal box's end faces). 0 keeps "
+        "every point.",
+    )
+    outlier_min_neighbours: int = bounded(
+        2, 1, 1000, doc="... the others a point needs within that radius to stay."
+    )
     outlier_neighbours: int = bounded(
-        20,
+        0,
         0,
         1000,
-        doc="Statistical outlier removal on the thinned cloud (open3d): neighbours of each "
-        "point's mean distance; 0 keeps every point.",
+        doc="Statistical outlier removal after it (open3d): neighbours of each point's mean "
+        "distance; 0 (the default) skips it: relative to a cloud whose faces the camera "
+        "saw head-on, a sparsely seen side face's points look like outliers and went, and "
+        "with them the grasps across that face.",
     )
     outlier_std_ratio: float = bounded(
         2.0,
@@ -182,7 +203,12 @@ class AntipodalGrasps(GraspDetector):
         cloud, _ = voxel_downsample(points, np.zeros((len(points), 3), np.uint8), cfg.voxel_m)
         if len(cloud) < max(cfg.min_closing_points, 3):
             return []
+        cloud = _without_isolated(
+            cloud, cfg.outlier_radius_voxels * cfg.voxel_m, cfg.outlier_min_neighbours
+        )
         cloud = _without_outliers(cloud, cfg.outlier_neighbours, cfg.outlier_std_ratio)
+        if len(cloud) < max(cfg.min_closing_points, 3):
+            return []
         normals = _normals(cloud, cfg.normal_radius_m, cfg.normal_neighbours)
         obstacles = np.zeros((0, 3))
         if obstacle_points is not None and len(obstacle_points):
@@ -228,6 +254,20 @@ class AntipodalGrasps(GraspDetector):
 
 
 # ------------------------------------------------------------------------------ pieces
+
+
+def _without_isolated(cloud: np.ndarray, radius: float, min_neighbours: int) -> np.ndarray:
+    """open3d's radius outlier removal: points with fewer than ``min_neighbours`` others
+    within ``radius`` go (stray depth standing apart from the surface); ``radius`` 0 keeps
+    all."""
+    if radius <= 0 or not len(cloud):
+        return cloud
+    import open3d as o3d
+
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(cloud))
+    # open3d keeps a point with at least nb_points others within the radius.
+    _, keep = pcd.remove_radius_outlier(nb_points=min_neighbours, radius=radius)
+    return cloud[np.sort(np.asarray(keep, dtype=np.int64))]
 
 
 def _without_outliers(cloud: np.ndarray, k: int, std_ratio: float) -> np.ndarray:

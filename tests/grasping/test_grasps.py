@@ -1,6 +1,7 @@
 """Grasp proposals on constructed clouds: the Fetch's jaw from its URDF, antipodal grasps
 across a box's faces and none through the table, none where the cloud has a hole, the
-mirror completion of a one-sided view, determinism."""
+mirror completion of a one-sided view, determinism; stray points off a can removed, a
+sparsely seen face kept; the caller's test applied before the cut to the best candidates."""
 
 from __future__ import annotations
 
@@ -8,9 +9,10 @@ import numpy as np
 import pytest
 
 from gtsam_ip.errors import ConfigError
-from gtsam_ip.grasping.antipodal import AntipodalGrasps, GraspConfig
+from gtsam_ip.grasping.antipodal import AntipodalGrasps, GraspConfig, _without_isolated
 from gtsam_ip.grasping.completion import mirror_completion, solid_cloud
 from gtsam_ip.grasping.gripper import GripperGeometry, fetch_gripper
+from gtsam_ip.mapping.model import voxel_downsample
 from gtsam_ip.robot.push import SupportRect
 
 TABLE_Z = 0.72
@@ -171,8 +173,59 @@ def test_stray_points_around_a_can_do_not_keep_the_fingers_from_its_axis(gripper
     x, y, _ = axis_in_hand(GraspConfig())
     assert gripper.fingertip_x - gripper.finger_length < x < gripper.fingertip_x
     assert abs(y) < 0.005
-    x, _, _ = axis_in_hand(GraspConfig(outlier_neighbours=0))
+    x, _, _ = axis_in_hand(GraspConfig(outlier_radius_voxels=0))
     assert x > gripper.fingertip_x  # without it: the axis beyond the fingertips
+
+
+def test_the_outlier_removal_drops_stray_points_off_a_can_and_keeps_the_can():
+    # Stray depth 1.5 cm outside an 8 cm can, every 2 cm around it at two heights: each such
+    # point stands alone; every point of the can's surface has neighbours within a voxel.
+    centre = np.array([0.8, 0.0, TABLE_Z + 0.05])
+    ang = np.arange(0, 2 * np.pi, 0.02 / 0.055)
+    ring = np.column_stack([0.055 * np.cos(ang), 0.055 * np.sin(ang), np.zeros(len(ang))])
+    stray = np.vstack([ring, ring + [0, 0, 0.04]]) + centre
+    cfg = GraspConfig()
+    can, _ = voxel_downsample(
+        can_cloud(centre[:2]), np.zeros((len(can_cloud(centre[:2])), 3), np.uint8), cfg.voxel_m
+    )
+    kept = _without_isolated(
+        np.vstack([can, stray]), cfg.outlier_radius_voxels * cfg.voxel_m, cfg.outlier_min_neighbours
+    )
+    assert len(kept) == len(can)
+    assert np.allclose(np.sort(kept, axis=0), np.sort(can, axis=0))
+
+
+def sparse_ended_box(spacing: float) -> np.ndarray:
+    """A 7 x 9 x 12 cm box whose +-x faces (7 cm apart) were seen sparsely: one point per
+    ``spacing`` there, 3 mm elsewhere (the faces the camera saw head-on)."""
+    size = (0.07, 0.09, 0.12)
+    dense = box_cloud((0.8, 0.0), size, faces=("top", "-y", "+y"))
+    ys = np.arange(-size[1] / 2, size[1] / 2 + 1e-9, spacing)
+    zs = np.arange(0.0, size[2] + 1e-9, spacing)
+    Y, Z = np.meshgrid(ys, zs)  # noqa: N806
+    ends = [
+        np.column_stack([np.full(Y.size, x), Y.ravel(), Z.ravel()]) + [0.8, 0.0, TABLE_Z]
+        for x in (-size[0] / 2, size[0] / 2)
+    ]
+    return np.vstack([dense, *ends])
+
+
+def test_a_sparsely_seen_face_keeps_the_grasps_across_it(gripper):
+    # The box's +-x faces seen with a point every 8 mm: the radius removal keeps them, and
+    # with them the grasps closing across the box's 7 cm (contacts on those faces). The
+    # statistical removal (outlier_neighbours 20, the former default) took nearly half of
+    # their points as outliers, and every such grasp with them.
+    cloud = sparse_ended_box(0.008)
+
+    def across(config):
+        cands = AntipodalGrasps(config).propose(cloud, table(), gripper)
+        return [c for c in cands if abs(c.closing[0]) > 0.9]
+
+    kept = across(GraspConfig())
+    assert len(kept) >= 5
+    for c in kept:
+        assert c.width == pytest.approx(0.07, abs=0.006), c.summary()
+    assert across(GraspConfig(outlier_radius_voxels=0, outlier_neighbours=20)) == []
 
 
 def test_accept_is_applied_before_the_cut_to_max_candidates(gripper):
