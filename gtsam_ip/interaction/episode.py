@@ -10,7 +10,8 @@ interactions compares with) it runs: the pipeline on the frame, the scene estima
 policy, and the planners over the policy's candidates in its order until one is accepted.
 Grasps are planned on the map's model (completed by its mirror image unless configured
 otherwise), proposals by a :class:`~gtsam_ip.grasping.base.GraspDetector`, tried with IK in
-rank order against the support and the other hypotheses' clouds.
+rank order against the support and every hypothesis' volume (the target's touched only by
+the hand on its way in).
 
 An episode ends (``end_reason``) when no object hypothesis is left after a grasp
 (:data:`END_CLEARED`) or there was none to begin with (:data:`END_NO_HYPOTHESIS`), the
@@ -559,7 +560,9 @@ class EpisodeRunner:
         h = scene.by_id(map_id)
         candidates = self.propose_grasps(scene, h)
         clock.mark("grasp proposals")
-        obstacles = [Obstacle.cloud(o.id, o.solid_base) for o in scene.hypotheses if o.id != h.id]
+        # Every hypothesis' volume, the target's too: the arm's way to the pre-grasp pose must
+        # not knock the target away; only the hand on its way in may touch it (target_name).
+        obstacles = [Obstacle.cloud(o.id, o.solid_base) for o in scene.hypotheses]
         q_now = self.env.measured_q()
         refusals: dict[str, int] = {}
         plan, rank = None, None
@@ -568,6 +571,7 @@ class EpisodeRunner:
                 cand.T_base_hand,
                 scene.support,
                 obstacles,
+                target_name=h.id,
                 approach_m=cfg.grasp_approach_m,
                 lift_m=cfg.grasp_lift_m,
                 opening_m=self.gripper.max_opening / 2,
