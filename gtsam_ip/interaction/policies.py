@@ -144,8 +144,12 @@ class Memory:
     def singulated(self, h: Hypothesis, cfg: InteractionConfig) -> bool:
         """The paper's rule: enough keyframes, one of them added since the map was made (it
         moved as one body), and grasps left to try. With ``grasp_after_every_push`` (the
-        paper's experiment): every map that moved in the last push, whatever its keyframes."""
-        if h.kind != MAP or h.id in self.grasped:
+        paper's experiment): every map that moved in the last push, whatever its keyframes.
+        Either way only a map that holds a segment of the latest frame: one that registered
+        the frame by its keypoints while its object's segment went to another hypothesis
+        would be grasped on a model the frame does not show (the other hypothesis' cloud in
+        the fingers' way), and scored on no segment."""
+        if h.kind != MAP or h.id in self.grasped or not h.segments:
             return False
         mem = self.maps.get(h.id)
         if cfg.grasp_after_every_push:

@@ -1,6 +1,7 @@
 """The episode's memory on constructed scene estimates: every executed push is noted, the
 paper's (no hand start of the policy's) too; a push that moved nothing is remembered for the
-map or static map it pushed, not for a cluster id that holds only for one frame."""
+map or static map it pushed, not for a cluster id that holds only for one frame; a map with
+no segment in the frame is not grasped."""
 
 from __future__ import annotations
 
@@ -20,9 +21,9 @@ def cluster(segment: int, centre, static: str = "m0") -> Hypothesis:
     return Hypothesis(f"{static}:s{segment}", static, CLUSTER, points, (segment,))
 
 
-def a_map(map_id: str, centre, keyframes: int = 1) -> Hypothesis:
+def a_map(map_id: str, centre, keyframes: int = 1, segments=(1,)) -> Hypothesis:
     points = np.asarray(centre, dtype=float) + np.random.default_rng(7).normal(0.0, 0.01, (50, 3))
-    return Hypothesis(map_id, map_id, MAP, points, (), keyframes=keyframes)
+    return Hypothesis(map_id, map_id, MAP, points, tuple(segments), keyframes=keyframes)
 
 
 def scene(frame: int, *hypotheses: Hypothesis) -> SceneEstimate:
@@ -38,6 +39,20 @@ def test_a_push_splitting_a_map_off_makes_a_grasp_due_on_it():
     split = a_map("m2", [0.68, 0.0, 0.8])
     memory.see(scene(1, split), cfg)
     assert memory.maps["m2"].grasp_due and memory.singulated(split, cfg)
+
+
+def test_a_map_without_a_segment_in_the_frame_is_not_grasped():
+    # A map that registered the frame by its keypoints while the frame's segment of its
+    # object went to another hypothesis: not grasped (its model is not what the frame shows
+    # there, and a grasp of it would be scored on no segment), by either rule.
+    for cfg in (InteractionConfig(), InteractionConfig(grasp_after_every_push=True)):
+        memory = Memory()
+        memory.see(scene(0, a_map("m2", [0.6, 0.0, 0.8], keyframes=1)), cfg)
+        memory.maps["m2"].grasp_due = True
+        ready = a_map("m2", [0.6, 0.0, 0.8], keyframes=4)
+        assert memory.singulated(ready, cfg)
+        unseen = a_map("m2", [0.6, 0.0, 0.8], keyframes=4, segments=())
+        assert not memory.singulated(unseen, cfg)
 
 
 def test_a_push_that_moved_a_cluster_nothing_is_remembered_across_frames():
