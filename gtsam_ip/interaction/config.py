@@ -149,6 +149,16 @@ class InteractionConfig(ConfigSection):
         doc="Push candidates (map, contact point, direction) planned, in the policy's order, "
         "before a decision gives up as nothing plannable.",
     )
+    brush_candidates: int = bounded(
+        10,
+        0,
+        10000,
+        doc="When every candidate of a decision is refused, this many of those refused for a "
+        "collision (the best first) are planned again with the hand allowed to brush the other "
+        "hypotheses on the push line (in touching clutter every line touches a neighbour, "
+        "which then moves too); the pre-push pose, the descent and the rest of the arm still "
+        "keep clear of them. 0: never.",
+    )
     refused_angle_rad: float = bounded(
         0.2,
         0.0,

@@ -50,7 +50,7 @@ from gtsam_ip.interaction.perception import MAP, Hypothesis, SceneEstimate, esti
 from gtsam_ip.interaction.policies import MapMemory, Memory, Policy, PushCandidate
 from gtsam_ip.pipeline import FrameObserver, Pipeline, PipelineConfig, PipelineView
 from gtsam_ip.results import RunResult
-from gtsam_ip.robot.push import UNREACHABLE, Obstacle, PushPlanner
+from gtsam_ip.robot.push import COLLISION, UNREACHABLE, Obstacle, PushPlanner
 from gtsam_ip.types import ROBOT_MASK_VALUE, RGBDFrame
 
 log = logging.getLogger(__name__)
@@ -183,6 +183,10 @@ class EpisodeResult:
             "wall_s_per_interaction": _q(wall, 50),
             "wall_s": round(self.wall_s, 2),
         }
+
+
+#: The stages of a push where the hand may brush a neighbour (``brush_candidates``).
+_BRUSHABLE = ("the push line", "the retract")
 
 
 def _like_refused(cand: PushCandidate, other: PushCandidate, detail: str, cfg) -> bool:
@@ -426,6 +430,41 @@ class EpisodeRunner:
             out.extend(made[key])
         return out
 
+    def _plan_push(
+        self, scene: SceneEstimate, cand: PushCandidate, made: dict, q_now, brush: bool = False
+    ):
+        """The planner's push for one candidate; ``brush``: the hand may touch every other
+        hypothesis on the line (``PushPlanner.plan``'s ``may_touch``)."""
+        cfg = self.config
+        obstacles = self._obstacles(scene, cand.hypothesis, cand.part, made)
+        common = dict(
+            target_name=cand.hypothesis,
+            distance=cfg.push_distance_m if cand.distance_m is None else cand.distance_m,
+            rotation=cand.rotation_rad,
+            q_start=q_now,
+            may_touch=tuple(o.name for o in obstacles if o.name != cand.hypothesis)
+            if brush
+            else (),
+        )
+        if cand.angle_rad is None:
+            h = scene.by_id(cand.hypothesis)
+            return self.planner.plan_potential(
+                cand.contact_base,
+                scene.other_centroids(h),
+                scene.support,
+                self.rng,
+                obstacles,
+                **common,
+            )
+        return self.planner.plan(
+            cand.angle_rad,
+            scene.support,
+            obstacles,
+            target=cand.contact_base,
+            potential_angle=cand.potential_angle_rad,
+            **common,
+        )
+
     def _push(self, scene: SceneEstimate, candidates: list[PushCandidate], clock: _Clock):
         cfg = self.config
         q_now = self.env.measured_q()
@@ -434,43 +473,21 @@ class EpisodeRunner:
         last = None
         refused: list[tuple[PushCandidate, str]] = []  # this decision's refusals
         made: dict = {}  # the decision's obstacles (_obstacles)
+        collided: list[PushCandidate] = []  # refused for a collision on the line, in order
         for cand in candidates:
             if tried >= cfg.push_candidates:
                 break
             if any(_like_refused(cand, r, detail, cfg) for r, detail in refused):
                 continue  # the planner refused one like it a moment ago: skip, not plan
             tried += 1
-            obstacles = self._obstacles(scene, cand.hypothesis, cand.part, made)
-            common = dict(
-                target_name=cand.hypothesis,
-                distance=cfg.push_distance_m if cand.distance_m is None else cand.distance_m,
-                rotation=cand.rotation_rad,
-                q_start=q_now,
-            )
-            if cand.angle_rad is None:
-                h = scene.by_id(cand.hypothesis)
-                plan = self.planner.plan_potential(
-                    cand.contact_base,
-                    scene.other_centroids(h),
-                    scene.support,
-                    self.rng,
-                    obstacles,
-                    **common,
-                )
-            else:
-                plan = self.planner.plan(
-                    cand.angle_rad,
-                    scene.support,
-                    obstacles,
-                    target=cand.contact_base,
-                    potential_angle=cand.potential_angle_rad,
-                    **common,
-                )
+            plan = self._plan_push(scene, cand, made, q_now)
             last = (cand, plan)
             if plan.ok:
                 break
             refusals[plan.reason] = refusals.get(plan.reason, 0) + 1
             refused.append((cand, plan.detail))
+            if plan.reason == COLLISION and plan.detail.startswith(_BRUSHABLE):
+                collided.append(cand)
             if plan.reason == UNREACHABLE and cand.start_base is not None:
                 self.memory.unreachable.append((cand.start_base, float(plan.angle_rad)))
             log.debug(
@@ -479,6 +496,19 @@ class EpisodeRunner:
                 math.degrees(plan.angle_rad),
                 plan.detail,
             )
+        if last is not None and not last[1].ok and cfg.brush_candidates:
+            # In touching clutter every line brushes a neighbour: the best candidates refused
+            # for a collision are planned again with the hand allowed to touch the others on
+            # the line (the pre-push pose and the descent still keep clear of them).
+            for cand in collided[: cfg.brush_candidates]:
+                tried += 1
+                plan = self._plan_push(scene, cand, made, q_now, brush=True)
+                if plan.ok:
+                    brushing = cand.reason + ", brushing its neighbours"
+                    cand = dataclasses.replace(cand, reason=brushing)
+                    last = (cand, plan)
+                    break
+                refusals[plan.reason] = refusals.get(plan.reason, 0) + 1
         if last is None:
             return None
         cand, plan = last

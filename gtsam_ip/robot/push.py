@@ -670,6 +670,7 @@ class PushPlanner:
         rotation: float = 0.0,
         q_start: np.ndarray | None = None,
         potential_angle: float | None = None,
+        may_touch: Sequence[str] = (),
     ) -> PushPlan:
         """A push at ``angle`` (support frame, rad) of ``target`` (a centroid: the hand starts
         behind it) or from ``start`` (the tool point comes down there, as the finger's pushes
@@ -677,7 +678,10 @@ class PushPlanner:
         ``obstacles`` (its shape sets the stand-off and the workspace radius; the hand may
         touch it). ``distance``, ``speed``, ``height`` default to the config; ``rotation``
         (rad, target pushes only) turns the hand about the target during the line.
-        ``q_start`` is where the arm is (default the rest pose)."""
+        ``q_start`` is where the arm is (default the rest pose). ``may_touch`` names
+        obstacles the hand's links may brush during the push line and the retract, as they
+        touch the target (in a cluster a push moves its neighbours too); the pre-push pose,
+        the descent and the rest of the arm still keep clear of them."""
         t0 = time.perf_counter()
         cfg = self.config.push
         if (target is None) == (start is None):
@@ -693,6 +697,8 @@ class PushPlanner:
             if target_name not in names:
                 raise ConfigError(f"target {target_name!r} is not among the obstacles {names}")
             target_obstacle = obstacles[names.index(target_name)]
+        if not set(may_touch) <= set(names):
+            raise ConfigError(f"may_touch {sorted(may_touch)} are not all among {names}")
         distance = cfg.distance_m if distance is None else float(distance)
         speed = cfg.speed_mps if speed is None else float(speed)
         height = cfg.height_m if height is None else float(height)
@@ -777,6 +783,7 @@ class PushPlanner:
                     load,
                     clouds,
                     target_extent,
+                    tuple(may_touch),
                 )
             except _Refused as refused:
                 if best is None or refused.stage > best.stage:
@@ -1205,6 +1212,7 @@ class PushPlanner:
         load_obstacles,
         clouds,
         target_extent,
+        may_touch: tuple[str, ...] = (),
     ):
         """One orientation candidate's motion, or :class:`_Refused`; ``obstacle_top`` is
         the tallest obstacle's height above the support (0 without obstacles);
@@ -1256,6 +1264,8 @@ class PushPlanner:
         without_target = all_in
         if target_obstacle is not None:  # the hand touches it; the rest of the arm may not
             without_target = (*all_in, *_touched_by_hand(target_obstacle.name))
+        for name in may_touch:  # neighbours the hand may brush on the line
+            without_target = (*without_target, *_touched_by_hand(name))
         back = () if target_obstacle is None else (target_obstacle.name,)
 
         # Before any IK: every waypoint within the arm's reach (a necessary condition).

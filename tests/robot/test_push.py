@@ -389,3 +389,25 @@ def test_the_tests_before_ik_do_not_change_an_accepted_plan(robot, planner):
         assert other.ik_solves == plans[0].ik_solves
         for a, b in zip(plans[0].trajectories, other.trajectories, strict=True):
             np.testing.assert_array_equal(a.q, b.q)
+
+
+def test_the_hand_may_brush_named_neighbours_on_the_line_only(planner):
+    """A box right ahead of the target: the hand would run into it on the push line, so the
+    push is refused; with the box in ``may_touch`` the hand may brush it there (in touching
+    clutter a push moves its neighbours too), but a wall where the hand comes down is still
+    refused, and an unknown name is a configuration error."""
+    support = table()
+    target = box("tea", 0.7, 0.0)
+    ahead = box("ahead", 0.78, 0.0, size=(0.04, 0.2, 0.1))
+    kwargs = dict(target=target.centroid, target_name="tea")
+    plan = planner.plan(0.0, support, [target, ahead], **kwargs)
+    assert not plan.ok and plan.reason == COLLISION
+    assert plan.detail.startswith("the push line") and "ahead" in plan.detail
+    brushed = planner.plan(0.0, support, [target, ahead], may_touch=("ahead",), **kwargs)
+    assert brushed.ok, brushed.detail
+    wall = box("wall", 0.7 - 0.04 - 0.05, 0.0, size=(0.1, 0.3, 0.25))
+    blocked = planner.plan(0.0, support, [target, wall], may_touch=("wall",), **kwargs)
+    assert not blocked.ok and blocked.reason == COLLISION and "wall" in blocked.detail
+    assert not blocked.detail.startswith("the push line")
+    with pytest.raises(ConfigError, match="may_touch"):
+        planner.plan(0.0, support, [target], may_touch=("nope",), **kwargs)
