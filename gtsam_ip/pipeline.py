@@ -408,11 +408,6 @@ class Pipeline:
                         deferred.update(plan.deferred)
                 for rejected in plan.stationary:
                     self._event(meas, "split_rejected", map=k, **rejected)
-                    if track.map.static and rejected.get("test") == "depth evidence":
-                        # A motion of its own the depth does not confirm is none found (its
-                        # keypoints fit a repeating texture, a neighbour's copy): where the
-                        # depth shows it moved all the same, it starts a map of its own.
-                        deferred.update(rejected["segments"])
                 if plan.splits:
                     plans[k] = plan
                     continue
