@@ -657,6 +657,7 @@ class EpisodeRunner:
                 else f"no reachable candidate of {len(candidates)}"
             )
             mem.grasps_failed += 1
+            mem.failed_grasp_keyframes = h.keyframes
             self._log(inter)
             return None
         cand = candidates[rank]
@@ -679,6 +680,7 @@ class EpisodeRunner:
                 self.pipeline.retire(h.id, "grasped")
         elif not outcome.holding:
             mem.grasps_failed += 1
+            mem.failed_grasp_keyframes = h.keyframes
         self._log(inter)
         return obs_next
 

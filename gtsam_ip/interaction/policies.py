@@ -89,6 +89,9 @@ class MapMemory:
     last_pushed_frame: int | None = None
     #: A grasp is due (``grasp_after_every_push``): the map moved in the last push.
     grasp_due: bool = False
+    #: The map's keyframes when its last grasp failed or found nothing to plan: the next
+    #: waits for a keyframe more (the model changed: a push moved it, or a new view).
+    failed_grasp_keyframes: int | None = None
 
 
 @dataclass
@@ -164,6 +167,8 @@ class Memory:
             return mem is not None and mem.grasp_due
         if mem is None or mem.grasps_failed >= cfg.max_grasp_attempts:
             return False
+        if mem.failed_grasp_keyframes is not None and h.keyframes <= mem.failed_grasp_keyframes:
+            return False  # the same model that failed: push it first
         return h.keyframes >= cfg.grasp_min_keyframes and h.keyframes > mem.keyframes_when_seen
 
 
