@@ -18,6 +18,7 @@ from gtsam_ip.interaction.episode import END_CLEARED, END_NO_HYPOTHESIS, Episode
 from gtsam_ip.interaction.perception import estimate_scene
 from gtsam_ip.interaction.policies import MapMemory, make_policy
 from gtsam_ip.paths import SCENES_DIR
+from gtsam_ip.pipeline import PipelineConfig
 from gtsam_ip.sim.scene import Scene, load_scene
 
 pytestmark = pytest.mark.slow
@@ -162,3 +163,32 @@ def test_a_scene_without_the_fetch_or_with_a_moving_camera_is_refused():
         closed_loop_scene(dataclasses.replace(scene, camera_trajectory=moving.camera_trajectory))
     ready = closed_loop_scene(scene)
     assert ready.pusher == "arm" and ready.pushes == ()
+
+
+def _cluster_four(divide: bool):
+    base = PipelineConfig()
+    pipeline = dataclasses.replace(
+        base, management=dataclasses.replace(base.management, divide_shared_segments=divide)
+    )
+    config = InteractionConfig(max_pushes=4)
+    with TabletopEnv(load_scene(SCENES_DIR / "cluster_four.yaml"), seed=0) as env:
+        runner = EpisodeRunner(
+            env, make_policy("singulate", config), pipeline_config=pipeline, config=config
+        )
+        return runner.run().run.events
+
+
+def test_touching_object_maps_divide_their_segment_and_split_off_what_they_left_behind():
+    """cluster_four seed 0: the first push moves each box with the tin behind it, so two maps
+    of a box and a tin each split off; the next pushes slide the boxes together and away
+    from the tins. The boxes touch from then on (one segment, registered by both maps).
+    Divided between the maps, each box's map splits off its tin; without the division the
+    contamination guard holds both maps back on every frame and nothing splits again."""
+    events = _cluster_four(divide=True)
+    splits = [(e["frame"], e["map"]) for e in events if e["event"] == "split"]
+    assert splits[0] == (1, "m0") and len(splits) >= 3, splits
+    assert any(e["event"] == "segment_divided" for e in events)
+    held = _cluster_four(divide=False)
+    assert [e["frame"] for e in held if e["event"] == "split"] == [1]
+    assert not any(e["event"] == "segment_divided" for e in held)
+    assert {e["frame"] for e in held if e["event"] == "contamination_skip"} >= {3, 4}
