@@ -96,6 +96,13 @@ class InteractionConfig(ConfigSection):
         doc="Attempt a grasp on a pushed map after every push, whatever its keyframes, and "
         "put it back down (the paper's experiment of grasp success against keyframes).",
     )
+    grasp_needs_clearance: bool = bounded(
+        True,
+        doc="A map that touches another hypothesis (touch_distance_m) is not grasped, "
+        "singulated or not by the keyframe rule: it is pushed on (in clutter the jaw meets "
+        "the neighbour, and grasps of touching objects failed: 0 of 5 on cluster_four). "
+        "False: the paper's rule alone.",
+    )
     max_grasp_attempts: int = bounded(
         2, 1, 100, doc="Failed grasps of one map before it is left alone."
     )

@@ -152,6 +152,22 @@ class Memory:
             if same and np.linalg.norm(h.centroid_base - centroid) < cfg.moved_m:
                 self.ineffective.append((_lasting_key(h), spot, angle))
 
+    def ready_to_grasp(self, scene: SceneEstimate, cfg: InteractionConfig) -> list[Hypothesis]:
+        """The hypotheses :meth:`singulated` says are ready for a grasp, without those that
+        touch another hypothesis (``grasp_needs_clearance``: the jaw has no room between two
+        touching objects, and the model of one is not where a finger goes; the map is pushed
+        on instead)."""
+        return [
+            h
+            for h in scene.hypotheses
+            if self.singulated(h, cfg)
+            and not (
+                cfg.grasp_needs_clearance
+                and not cfg.grasp_after_every_push  # the paper's experiment grasps as it was
+                and scene.neighbours(h.id)
+            )
+        ]
+
     def singulated(self, h: Hypothesis, cfg: InteractionConfig) -> bool:
         """The paper's rule: enough keyframes, one of them added since the map was made (it
         moved as one body), and grasps left to try. With ``grasp_after_every_push`` (the
@@ -209,7 +225,7 @@ class RandomPolicy(Policy):
         cfg = self.config
         if scene.support is None or not scene.hypotheses:
             return Decision()
-        ready = [h for h in scene.hypotheses if memory.singulated(h, cfg)]
+        ready = memory.ready_to_grasp(scene, cfg)
         grasp = None
         if ready:
             grasp = ready[int(rng.integers(len(ready)))].id
@@ -234,7 +250,7 @@ class SingulatePolicy(Policy):
         support = scene.support
         if support is None or not scene.hypotheses:
             return Decision()
-        ready = [h for h in scene.hypotheses if memory.singulated(h, cfg)]
+        ready = memory.ready_to_grasp(scene, cfg)
         ready.sort(key=lambda h: (-h.keyframes, h.id))
         grasp = ready[0].id if ready else None
         pushes: list[PushCandidate] = []

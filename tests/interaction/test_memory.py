@@ -91,3 +91,19 @@ def test_after_a_failed_grasp_the_map_waits_for_a_new_keyframe():
     memory.maps["m2"].failed_grasp_keyframes = 3  # what EpisodeRunner._grasp records
     assert not memory.singulated(ready, CFG)
     assert memory.singulated(a_map("m2", [0.6, 0.0, 0.8], keyframes=4), CFG)
+
+
+def test_a_map_touching_another_hypothesis_is_not_grasped():
+    memory = Memory()
+    first = scene(0, a_map("m2", [0.6, 0.0, 0.8], keyframes=1))
+    memory.see(first, CFG)
+    ready = a_map("m2", [0.6, 0.0, 0.8], keyframes=3)
+    other = cluster(3, [0.6, 0.09, 0.8])
+    apart = scene(1, ready, other)
+    assert [h.id for h in memory.ready_to_grasp(apart, CFG)] == ["m2"]
+    touching = SceneEstimate(
+        1, np.eye(4), None, [ready, other], touching=frozenset({frozenset({"m2", other.id})})
+    )
+    assert memory.ready_to_grasp(touching, CFG) == []
+    paper = InteractionConfig(grasp_needs_clearance=False)
+    assert [h.id for h in memory.ready_to_grasp(touching, paper)] == ["m2"]
