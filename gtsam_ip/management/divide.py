@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from gtsam_ip.frontend.features import backproject
 from gtsam_ip.frontend.measurements import FrameMeasurements, Segment
 
 
@@ -46,14 +47,14 @@ class Division:
 
 
 def _back_project(meas: FrameMeasurements, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The 3D points (camera frame) of the masked pixels with valid depth, and their (v, u)."""
+    """The 3D points (camera frame) of the masked pixels with valid depth, and their (v, u);
+    undistorted as the front end's keypoints and clouds are (:func:`backproject`)."""
     depth = meas.frame.depth
     v, u = np.nonzero(mask)
     z = depth[v, u].astype(np.float64)
     ok = np.isfinite(z) & (z > 0)
     v, u, z = v[ok], u[ok], z[ok]
-    k = meas.intrinsics
-    p = np.column_stack(((u - k.cx) * z / k.fx, (v - k.cy) * z / k.fy, z))
+    p = backproject(np.column_stack((u, v)).astype(np.float64), z, meas.intrinsics)
     return p, np.column_stack((v, u))
 
 
