@@ -30,7 +30,7 @@ from gtsam_ip.errors import GtsamIpError, InputError
 from gtsam_ip.frontend.config import FrontendConfig
 from gtsam_ip.frontend.extractor import FrontEnd
 from gtsam_ip.frontend.measurements import FrameMeasurements
-from gtsam_ip.geometry import inv_T, pose_delta
+from gtsam_ip.geometry import inv_T, pose_delta, transform_points
 from gtsam_ip.management.classify import MATCHED, REGISTERED, SegmentClasses, classify_frame
 from gtsam_ip.management.config import ManagementConfig
 from gtsam_ip.management.contamination import (
@@ -320,10 +320,7 @@ class Pipeline:
             self._event(meas, "tracking_recovered", map=k, how=how, inliers=inliers)
 
         # 2. Classification (Algorithm 1, extended by depth) and the contamination guard (eq. 5).
-        classes = {
-            k: classify_frame(meas, k, fr.result, cfg.management, evidence.get(k))
-            for k, fr in regs.items()
-        }
+        classes = self._classify(meas, regs, evidence)
         if cfg.management.divide_shared_segments:
             self._divide_shared(meas, regs, rescued, classes, evidence)
         if evidence:
@@ -609,7 +606,7 @@ class Pipeline:
                 if T is None or len(p_map) == 0:
                     models[k] = np.zeros((0, 3))
                 else:
-                    models[k] = (p_map - T[:3, 3]) @ T[:3, :3]  # p_cam = R^T (p_map - t)
+                    models[k] = transform_points(inv_T(T), p_map)
             return models[k]
 
         matched = np.zeros(len(meas.points), bool)
@@ -642,8 +639,20 @@ class Pipeline:
                 del evidence[k]
             else:
                 evidence[k] = ev
-        for k, fr in regs.items():
-            classes[k] = classify_frame(meas, k, fr.result, cfg.management, evidence.get(k))
+        classes.update(self._classify(meas, regs, evidence))
+
+    def _classify(
+        self,
+        meas: FrameMeasurements,
+        regs: dict[str, FrameRegistration],
+        evidence: dict[str, MapEvidence],
+    ) -> dict[str, SegmentClasses]:
+        """Every map's classification of the frame's segments (Algorithm 1, with its depth
+        evidence where it has some)."""
+        cfg = self.config.management
+        return {
+            k: classify_frame(meas, k, fr.result, cfg, evidence.get(k)) for k, fr in regs.items()
+        }
 
     def _contested_evidence(
         self, classes: dict[str, SegmentClasses], evidence: dict[str, MapEvidence]

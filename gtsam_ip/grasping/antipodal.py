@@ -201,8 +201,6 @@ class AntipodalGrasps(GraspDetector):
         if len(points) == 0:
             return []
         cloud, _ = voxel_downsample(points, np.zeros((len(points), 3), np.uint8), cfg.voxel_m)
-        if len(cloud) < max(cfg.min_closing_points, 3):
-            return []
         cloud = _without_isolated(
             cloud, cfg.outlier_radius_voxels * cfg.voxel_m, cfg.outlier_min_neighbours
         )

@@ -604,7 +604,7 @@ class EpisodeRunner:
         clock.mark("grasp proposals")
         # Every hypothesis' volume, the target's too: the arm's way to the pre-grasp pose must
         # not knock the target away; only the hand on its way in may touch it (target_name).
-        obstacles = [Obstacle.cloud(o.id, o.solid_base) for o in scene.hypotheses]
+        obstacles = self._obstacles(scene, h.id, None)
         q_now = self.env.measured_q()
         refusals: dict[str, int] = {}
         plan, rank = None, None
@@ -656,8 +656,7 @@ class EpisodeRunner:
                 if not candidates
                 else f"no reachable candidate of {len(candidates)}"
             )
-            mem.grasps_failed += 1
-            mem.failed_grasp_keyframes = h.keyframes
+            mem.grasp_failed(h.keyframes)
             self._log(inter)
             return None
         cand = candidates[rank]
@@ -679,8 +678,7 @@ class EpisodeRunner:
             if h.kind == MAP:
                 self.pipeline.retire(h.id, "grasped")
         elif not outcome.holding:
-            mem.grasps_failed += 1
-            mem.failed_grasp_keyframes = h.keyframes
+            mem.grasp_failed(h.keyframes)
         self._log(inter)
         return obs_next
 

@@ -93,6 +93,12 @@ class MapMemory:
     #: waits for a keyframe more (the model changed: a push moved it, or a new view).
     failed_grasp_keyframes: int | None = None
 
+    def grasp_failed(self, keyframes: int) -> None:
+        """A grasp of the map, then of ``keyframes`` keyframes, failed or found nothing
+        to plan."""
+        self.grasps_failed += 1
+        self.failed_grasp_keyframes = keyframes
+
 
 @dataclass
 class Memory:
@@ -111,9 +117,9 @@ class Memory:
 
     def looks_unreachable(self, start_base: np.ndarray, angle: float, cfg) -> bool:
         """Whether a push from ``start_base`` at ``angle`` is like one found out of reach."""
-        if len(self.unreachable) < 8:
-            return any(_alike(spot, a, start_base, angle, cfg) for spot, a in self.unreachable)
-        # Many refusals (clutter): the hand starts near this one first, all at once.
+        if not self.unreachable:
+            return False
+        # The hand starts near this one first, all at once (clutter leaves many refusals).
         spots = np.array([spot for spot, _ in self.unreachable])
         d = spots - start_base
         # (a hair wider than the radius: _alike's own test decides)
@@ -466,14 +472,9 @@ def _footprint(xy: np.ndarray, cell: float) -> np.ndarray:
     return (np.column_stack([key // width, key % width]) + lo + 0.5) * cell
 
 
-def _end_gap(moving: np.ndarray, others, shift: np.ndarray) -> float:
-    """The smallest distance between the points ``moving`` moved by ``shift`` and
-    ``others`` (plane coordinates, or a ``cKDTree`` of them); inf without others."""
-    tree = others if isinstance(others, cKDTree) else None
-    if tree is None:
-        if not len(others):
-            return math.inf
-        tree = cKDTree(others)
+def _end_gap(moving: np.ndarray, tree: cKDTree, shift: np.ndarray) -> float:
+    """The smallest distance between the points ``moving`` moved by ``shift`` and the
+    others' points in ``tree`` (plane coordinates); inf without others."""
     if not tree.n:
         return math.inf
     step = max(1, len(moving) // 400)

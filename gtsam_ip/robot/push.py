@@ -274,6 +274,18 @@ def _cloud_key(points: np.ndarray) -> tuple:
     return points.shape, hashlib.blake2b(points.tobytes(), digest_size=16).digest()
 
 
+def _kept(cache: dict, key, make):
+    """``cache[key]``, made by ``make()`` when missing; a cache holding more than
+    :data:`_OCTREES_KEPT` entries is emptied first (a memory bound: an entry made again is
+    the same)."""
+    value = cache.get(key)
+    if value is None:
+        if len(cache) > _OCTREES_KEPT:
+            cache.clear()
+        value = cache[key] = make()
+    return value
+
+
 class _CloudKeys:
     """:func:`_cloud_key` of the clouds the planner was given, remembered by the array
     object (held, so that its id is not reused) for the next plans of a decision, whose
@@ -966,13 +978,7 @@ class PushPlanner:
 
     def _kdtree(self, points: np.ndarray) -> cKDTree:
         """A k-d tree of an obstacle cloud, kept like the octrees (:meth:`_load_obstacles`)."""
-        if len(self._kdtrees) > _OCTREES_KEPT:
-            self._kdtrees.clear()
-        key = self._cloud_key(points)
-        tree = self._kdtrees.get(key)
-        if tree is None:
-            tree = self._kdtrees[key] = cKDTree(points)
-        return tree
+        return _kept(self._kdtrees, self._cloud_key(points), lambda: cKDTree(points))
 
     def _fresh_ik(self) -> IKSolver:
         """The planner's IK solver as a new one would be (:meth:`IKSolver.reset`): each plan
@@ -996,16 +1002,15 @@ class PushPlanner:
         moved = []
         if target_obstacle is not None:
             moved = [target_obstacle.translated(push_offset, _MOVED)]
-        if len(self._octrees) > _OCTREES_KEPT:
-            self._octrees.clear()
         for obs in list(self._environment) + list(obstacles) + moved:
             if obs.is_box:
                 shapes.append((obs.name, *checker.box_shape(obs.name, obs.T_base_box, obs.size)))
                 continue
-            key = self._cloud_key(obs.points)
-            tree = self._octrees.get(key)
-            if tree is None:
-                tree = self._octrees[key] = checker.cloud_shape(obs.name, obs.points)
+            tree = _kept(
+                self._octrees,
+                self._cloud_key(obs.points),
+                lambda obs=obs: checker.cloud_shape(obs.name, obs.points),
+            )
             shapes.append((obs.name, tree, pin.SE3.Identity()))
         checker.set_obstacles(shapes)
 

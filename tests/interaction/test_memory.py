@@ -87,8 +87,7 @@ def test_after_a_failed_grasp_the_map_waits_for_a_new_keyframe():
     memory.see(scene(0, a_map("m2", [0.6, 0.0, 0.8], keyframes=1)), CFG)
     ready = a_map("m2", [0.6, 0.0, 0.8], keyframes=3)
     assert memory.singulated(ready, CFG)
-    memory.maps["m2"].grasps_failed = 1
-    memory.maps["m2"].failed_grasp_keyframes = 3  # what EpisodeRunner._grasp records
+    memory.maps["m2"].grasp_failed(3)  # what EpisodeRunner._grasp records
     assert not memory.singulated(ready, CFG)
     assert memory.singulated(a_map("m2", [0.6, 0.0, 0.8], keyframes=4), CFG)
 
