@@ -39,8 +39,13 @@ from gtsam_ip.management.contamination import (
     resolve_by_coverage,
 )
 from gtsam_ip.management.dense_stage import DenseStage
-from gtsam_ip.management.divide import divide_segment
-from gtsam_ip.management.evidence import MapEvidence, pixels_per_sample
+from gtsam_ip.management.divide import (
+    MOVED,
+    before_division,
+    divide_by_motion,
+    divide_segment,
+)
+from gtsam_ip.management.evidence import MapEvidence, motion_fits, pixels_per_sample
 from gtsam_ip.management.mapset import FrameRegistration, MapSet, MapTrack, kinematic_prior
 from gtsam_ip.management.motion_test import (
     chi2_threshold,
@@ -56,13 +61,14 @@ from gtsam_ip.management.splitter import (
     SplitChild,
     SplitPlan,
     execute_split,
+    moved_apart,
     plan_split,
 )
 from gtsam_ip.mapping.config import MapConfig
 from gtsam_ip.mapping.object_map import ObjectMap
 from gtsam_ip.registration.config import RegistrationConfig
 from gtsam_ip.registration.dense import DenseImage
-from gtsam_ip.registration.register import register_at_pose, segment_counts
+from gtsam_ip.registration.register import register_at_pose, register_segments, segment_counts
 from gtsam_ip.registration.types import PosePrior, RegistrationResult
 from gtsam_ip.results import (
     FrameReport,
@@ -320,9 +326,14 @@ class Pipeline:
             self._event(meas, "tracking_recovered", map=k, how=how, inliers=inliers)
 
         # 2. Classification (Algorithm 1, extended by depth) and the contamination guard (eq. 5).
+        # Whether the camera moved is decided once, before any map's state is updated (the
+        # same answer whatever the map order).
+        camera_still = self._camera_still(regs, rescued)
         classes = self._classify(meas, regs, evidence)
         if cfg.management.divide_shared_segments:
             self._divide_shared(meas, regs, rescued, classes, evidence)
+        if cfg.management.divide_moved_segments:
+            self._divide_moved(meas, regs, classes, evidence, dense_frame, camera_still)
         if evidence:
             self._contested_evidence(classes, evidence)
             for given_up in resolve_by_coverage(list(classes.values()), evidence, cfg.management):
@@ -334,9 +345,7 @@ class Pipeline:
         for c in contamination:
             self._event(meas, "contamination_skip", **c.to_dict())
 
-        # 3. Which maps split, which want a keyframe. Whether the camera moved is decided
-        # once, before any map's state is updated (the same answer whatever the map order).
-        camera_still = self._camera_still(regs, rescued)
+        # 3. Which maps split, which want a keyframe.
         plans: dict[str, SplitPlan] = {}
         wants_keyframe: dict[str, bool] = {}
         deferred: set[int] = set()  # the static map's matched segments no motion was found for
@@ -628,9 +637,19 @@ class Pipeline:
             )
             if d is not None:
                 divided.append(d)
-                self._event(meas, "segment_divided", **d.to_dict())
-        if not divided:
-            return
+                self._event(meas, "segment_divided", by="models", **d.to_dict())
+        if divided:
+            self._after_division(meas, regs, classes, evidence)
+
+    def _after_division(
+        self,
+        meas: FrameMeasurements,
+        regs: dict[str, FrameRegistration],
+        classes: dict[str, SegmentClasses],
+        evidence: dict[str, MapEvidence],
+    ) -> None:
+        """The registrations' segment counts, the maps' depth evidence and their classes of
+        a frame whose segments were divided, again."""
         for fr in regs.values():
             fr.result.per_segment = segment_counts(meas, fr.result)
         for k in list(evidence):
@@ -640,6 +659,121 @@ class Pipeline:
             else:
                 evidence[k] = ev
         classes.update(self._classify(meas, regs, evidence))
+
+    def _divide_moved(
+        self,
+        meas: FrameMeasurements,
+        regs: dict[str, FrameRegistration],
+        classes: dict[str, SegmentClasses],
+        evidence: dict[str, MapEvidence],
+        dense_frame: DenseImage | None,
+        camera_still: bool,
+    ) -> None:
+        """Matched cluster segments that hold a part that moved with a motion of its own and
+        a part that held still with their map (a pushed object and a neighbour it touches)
+        divided by motion (:func:`~gtsam_ip.management.divide.divide_by_motion`), where the
+        segment's pixels as a whole do not confirm the motion and the moved part alone
+        passes the split's tests; then the counts, evidence and classes again. ``meas``,
+        ``classes`` and ``evidence`` are updated."""
+        cfg = self.config
+        mc = cfg.management
+        if dense_frame is None or not mc.evidence:
+            return
+        per_sample = pixels_per_sample(dense_frame, mc)
+        min_samples = -(-mc.evidence_min_pixels // per_sample)
+        divided = []
+        for track in self.maps.active():
+            k, fr, ref = track.id, regs.get(track.id), track.dense_ref
+            if (
+                fr is None
+                or not fr.result.success
+                or ref is None
+                or self._camera_moving(track, dense_frame, camera_still)
+            ):
+                continue
+            r = fr.result
+            unexplained = fr.matches.subset(~np.isin(fr.matches.meas_idx, r.inlier_points))
+            view = None
+            for s in sorted(classes[k].matched):
+                if meas.segment_by_id(s).kind != "cluster":
+                    continue
+                view = track.map.landmarks() if view is None else view
+                own = register_segments(
+                    meas,
+                    view,
+                    [s],
+                    cfg.registration,
+                    seed=cfg.seed + meas.frame_index,
+                    matches=unexplained,
+                )
+                if not own.success or not moved_apart(meas, r, own, mc)[2]:
+                    continue
+                whole = dense_confirmation(
+                    meas,
+                    dense_frame,
+                    ref.image,
+                    ref.T_map_cam,
+                    r.T_map_cam,
+                    own.T_map_cam,
+                    [s],
+                    mc,
+                    self.dense.depth_sigma,
+                    per_sample,
+                    camera_known=k in self.priors,
+                )
+                if whole.confirmed is not False:
+                    continue  # the whole segment moved (or the frame tells too little)
+                kp = np.flatnonzero(meas.points.segment == s)
+                owner = np.full(len(kp), -1, np.int64)
+                owner[np.isin(kp, r.inlier_points)] = 0
+                owner[np.isin(kp, own.inlier_points)] = 1
+                fits = motion_fits(
+                    meas,
+                    dense_frame,
+                    ref.image,
+                    [inv_T(r.T_map_cam) @ ref.T_map_cam, inv_T(own.T_map_cam) @ ref.T_map_cam],
+                    [s],
+                    mc,
+                    self.dense.depth_sigma,
+                )
+                undo = before_division(meas, s)
+                d = divide_by_motion(
+                    meas,
+                    s,
+                    fits,
+                    dense_frame.stride,
+                    owner,
+                    mc.split_confirm_intensity_ratio,
+                    mc.divide_min_part_fraction,
+                    min_samples,
+                    cfg.frontend.min_segment_measurements,
+                )
+                if d is None:
+                    continue
+                # Kept only when the moved part passes the split's tests on its own (a
+                # self-similar surface's keypoints fit a false motion by one period).
+                part = [d.parts[MOVED]]
+                again = register_segments(
+                    meas,
+                    view,
+                    part,
+                    cfg.registration,
+                    seed=cfg.seed + meas.frame_index,
+                    matches=unexplained,
+                )
+                if not (
+                    again.success
+                    and moved_apart(meas, r, again, mc)[2]
+                    and self._judge_split(
+                        meas, track, r, dense_frame, evidence.get(k), camera_still, part, again
+                    )["split"]
+                ):
+                    undo.restore(meas, s)
+                    continue
+                divided.append(d)
+                self._event(meas, "segment_divided", map=k, by="motion", **d.to_dict())
+        if divided:
+            self._after_division(meas, regs, classes, evidence)
 
     def _classify(
         self,

@@ -292,6 +292,17 @@ class ManagementConfig(ConfigSection):
         "contamination guard looks (divide.py). False: the paper's guard alone, which holds "
         "both maps back (no keyframe, no split) while their objects touch.",
     )
+    divide_moved_segments: bool = bounded(
+        True,
+        doc="A cluster segment a map matched, whose keypoints not explained by the map's "
+        "motion register with a motion of their own while the segment's pixels as a whole "
+        "do not confirm it (a pushed object and a neighbour it touches that held still, one "
+        "depth segment), is divided by motion before the split: each pixel goes to the "
+        "motion that explains its depth (where both do, its intensity) against the map's "
+        "latest frame (divide.py), and the moved part, registered alone, must pass the "
+        "split's tests. Only where the camera held still. False: the segment is judged "
+        "whole, and neither part splits off.",
+    )
     divide_min_part_fraction: float = bounded(
         0.1,
         0.0,

@@ -20,6 +20,7 @@ before.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -28,6 +29,7 @@ from scipy.spatial import cKDTree
 
 from gtsam_ip.frontend.features import backproject
 from gtsam_ip.frontend.measurements import FrameMeasurements, Segment
+from gtsam_ip.management.evidence import SampleFits
 
 
 @dataclass(frozen=True)
@@ -124,6 +126,29 @@ def divide_segment(
     counts = np.bincount(owner_px, minlength=len(ids))
     if counts.min() < min_part_fraction * len(p_px):
         return None
+    return _apply(meas, seg, ids, p_px, vu, owner_px, kp, owner_kp, owner_cl, min_measurements)
+
+
+def _apply(
+    meas: FrameMeasurements,
+    seg: Segment,
+    ids: list[str],
+    p_px: np.ndarray,
+    vu: np.ndarray,
+    owner_px: np.ndarray,
+    kp: np.ndarray,
+    owner_kp: np.ndarray,
+    owner_cl: np.ndarray | None,
+    min_measurements: int,
+) -> Division:
+    """Divide ``seg`` of ``meas`` in place into one part per entry of ``ids``: its pixels with
+    depth (``vu``, their points ``p_px``), its keypoints (indices ``kp``) and its cloud's
+    points go to the part their owner index names. The biggest part keeps the segment's id;
+    a part with fewer than ``min_measurements`` keypoints is ignored, as the front end has
+    it."""
+    segment_id = seg.id
+    cloud = meas.segment_clouds.get(segment_id)
+    counts = np.bincount(owner_px, minlength=len(ids))
     keeper = int(np.argmax(counts))
     next_id = max(s.id for s in meas.segments) + 1
     part_id = np.zeros(len(ids), np.int32)
@@ -133,7 +158,7 @@ def divide_segment(
         else:
             part_id[i], next_id = next_id, next_id + 1
 
-    # Pixels with depth by their nearest model; those without stay with the keeper.
+    # Pixels with depth by their owner; those without stay with the keeper.
     labels = meas.segment_labels.copy()
     labels[vu[:, 0], vu[:, 1]] = part_id[owner_px]
     meas.segment_labels = labels
@@ -170,4 +195,115 @@ def divide_segment(
         segment_id,
         {ids[i]: int(part_id[i]) for i in range(len(ids))},
         {ids[i]: int(np.count_nonzero(labels == part_id[i])) for i in range(len(ids))},
+    )
+
+
+@dataclass(frozen=True)
+class Undo:
+    """What a division changes in a frame's measurements, as it was before
+    (:func:`before_division`); :meth:`restore` puts it back."""
+
+    labels: np.ndarray
+    point_segments: np.ndarray
+    clouds: dict
+    segments: list
+    fields: dict  # the divided segment's own fields
+
+    def restore(self, meas: FrameMeasurements, segment_id: int) -> None:
+        meas.segment_labels = self.labels
+        meas.points.segment = self.point_segments
+        meas.segment_clouds.clear()
+        meas.segment_clouds.update(self.clouds)
+        meas.segments[:] = self.segments
+        seg = meas.segment_by_id(segment_id)
+        for name, value in self.fields.items():
+            setattr(seg, name, value)
+
+
+def before_division(meas: FrameMeasurements, segment_id: int) -> Undo:
+    """The state a division of ``segment_id`` changes (a division assigns new arrays and
+    appends segments; it never writes into the old arrays)."""
+    seg = meas.segment_by_id(segment_id)
+    return Undo(
+        meas.segment_labels,
+        meas.points.segment,
+        dict(meas.segment_clouds),
+        list(meas.segments),
+        {f.name: getattr(seg, f.name) for f in dataclasses.fields(seg)},
+    )
+
+
+#: The parts of a segment divided by motion (:func:`divide_by_motion`), in owner order.
+STILL, MOVED = "still", "moved"
+
+
+def divide_by_motion(
+    meas: FrameMeasurements,
+    segment_id: int,
+    fits: SampleFits,
+    stride: int,
+    keypoint_owner: np.ndarray,
+    intensity_ratio: float,
+    min_part_fraction: float,
+    min_samples: int,
+    min_measurements: int,
+    neighbours: int = 9,
+) -> Division | None:
+    """Divide ``segment_id`` of ``meas`` (in place) into the part that held still with its
+    map and the part that moved with its own motion, by how each motion explains its pixels
+    against the map's latest frame (``fits``: :func:`~gtsam_ip.management.evidence.
+    motion_fits` at the map's motion, then at the group's; ``stride``: full-resolution pixels
+    per dense-image pixel).
+
+    A sample is the map's when only the map's motion fits its depth, the group's when only
+    the group's does; where both fit (a surface sliding along itself), the motion whose
+    intensity difference is at most ``intensity_ratio`` of the other's takes it. Every sample
+    then takes the majority of its ``neighbours`` nearest decided samples (the label noise of
+    single samples), and every pixel its nearest sample's. ``keypoint_owner`` (0: still, 1:
+    moved, -1: unknown; one per keypoint of the segment, in index order) is what the
+    registrations said of its keypoints; unknown ones go by their pixel. None, and ``meas``
+    untouched, when either part has fewer than ``min_samples`` decided samples or less than
+    ``min_part_fraction`` of the segment's pixels with depth."""
+    seg = meas.segment_by_id(segment_id)
+    if seg.kind != "cluster" or meas.frame is None or fits.agree.shape[0] != 2:
+        return None
+    at_map, at_group = fits.agree
+    label = np.full(len(fits.u), -1, np.int64)
+    label[at_map & ~at_group] = 0
+    label[at_group & ~at_map] = 1
+    both = at_map & at_group
+    g_map, g_group = fits.grey
+    label[both & (g_group <= intensity_ratio * g_map)] = 1
+    label[both & (g_map <= intensity_ratio * g_group)] = 0
+    decided = label >= 0
+    if min(np.count_nonzero(label == 0), np.count_nonzero(label == 1)) < max(min_samples, 1):
+        return None
+    uv = np.column_stack((fits.u, fits.v)).astype(np.float64)
+    k = min(neighbours, int(decided.sum()))
+    _, nn = cKDTree(uv[decided]).query(uv, k=k)
+    votes = label[decided][np.asarray(nn).reshape(len(uv), k)]
+    sample_owner = (votes.mean(axis=1) > 0.5).astype(np.int64)
+
+    p_px, vu = _back_project(meas, meas.segment_labels == segment_id)
+    if len(p_px) == 0:
+        return None
+    centres = uv * stride + 0.5 * (stride - 1)  # full-resolution (u, v) of the samples
+    samples = cKDTree(centres)
+    owner_px = sample_owner[samples.query(vu[:, ::-1].astype(np.float64))[1]]
+    counts = np.bincount(owner_px, minlength=2)
+    if counts.min() < min_part_fraction * len(p_px):
+        return None
+    kp = np.flatnonzero(meas.points.segment == segment_id)
+    owner_kp = np.asarray(keypoint_owner, dtype=np.int64).copy()
+    unknown = owner_kp < 0
+    if unknown.any():
+        owner_kp[unknown] = sample_owner[samples.query(meas.points.uv[kp[unknown]])[1]]
+    cloud = meas.segment_clouds.get(segment_id)
+    owner_cl = None
+    if cloud is not None:
+        owner_cl = np.zeros(0, np.int64)
+        if len(cloud[0]):
+            owner_cl = owner_px[cKDTree(p_px).query(cloud[0], k=1)[1]]
+    return _apply(
+        meas, seg, [STILL, MOVED], p_px, vu, owner_px, kp, owner_kp, owner_cl, min_measurements
     )

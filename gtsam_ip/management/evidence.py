@@ -278,6 +278,44 @@ def _labels(meas: FrameMeasurements, cur: DenseImage, u: np.ndarray, v: np.ndarr
     return small[v, u]
 
 
+@dataclass(frozen=True)
+class SampleFits:
+    """Per sampled pixel of a group of segments, how each of several motions explains it
+    against a reference (:func:`motion_fits`; the motion division's labels)."""
+
+    u: np.ndarray  # (N,) dense-image columns of the samples
+    v: np.ndarray  # (N,) ... rows
+    agree: np.ndarray  # (M, N) bool: the sample's depth agrees at motion m
+    #: (M, N) absolute intensity difference (0-1) at motion m, after removing that motion's
+    #: median difference (an exposure change); NaN where the depth does not agree.
+    grey: np.ndarray
+
+
+def motion_fits(
+    meas: FrameMeasurements,
+    cur: DenseImage,
+    ref: DenseImage,
+    T_cur_ref: list[np.ndarray],  # noqa: N803
+    segments: list[int] | set[int],
+    config: ManagementConfig,
+    depth_sigma: DepthSigma,
+) -> SampleFits:
+    """:func:`agreement`'s lookups per sample of ``segments``, at each motion of
+    ``T_cur_ref`` (the current camera in the reference's, one per motion)."""
+    c = _sampled(cur, config)
+    r = _sampled(ref, config)
+    mine = np.isin(_labels(meas, cur, c.u, c.v), list(segments))
+    agree = np.zeros((len(T_cur_ref), int(mine.sum())), bool)
+    grey = np.full(agree.shape, np.nan, np.float32)
+    for m, T in enumerate(T_cur_ref):  # noqa: N806
+        u, v, ok, _ = _into_reference(c.p[mine], r, inv_T(T), config, depth_sigma)
+        agree[m] = ok
+        if ok.any():
+            diff = c.grey[c.v[mine][ok], c.u[mine][ok]] - r.grey[v[ok], u[ok]]
+            grey[m, ok] = np.abs(diff - np.median(diff))
+    return SampleFits(c.u[mine], c.v[mine], agree, grey)
+
+
 def pixels_per_sample(img, config) -> int:
     """Full-resolution pixels one evidence sample of the dense image ``img`` stands for."""
     return (img.stride * config.evidence_sample_step) ** 2

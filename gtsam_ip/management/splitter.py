@@ -184,15 +184,12 @@ def plan_split(
         if len(segs) > 1:
             joint = register_segments(meas, view, segs, reg_config, seed=seed, matches=unexplained)
             r = joint if joint.success else r
-        shift, turn, depth = motion_difference(meas, registration, r)
+        shift, turn, big = moved_apart(meas, registration, r, config)
         moved = {
             "segments": segs,
             "displacement_m": round(shift, 4),
             "rotation_rad": round(turn, 4),
         }
-        # Like the registration's inlier threshold, the noise grows with depth squared.
-        min_shift = config.split_min_displacement_m * max(1.0, depth**2)
-        big = shift >= min_shift or turn >= config.split_min_rotation_rad
         return segs, r, moved, big
 
     groups = []
@@ -315,6 +312,20 @@ def motion_difference(
     b = transform_points(own.T_map_cam, c[None])[0]
     _, turn = pose_delta(dominant.T_map_cam, own.T_map_cam)
     return float(np.linalg.norm(a - b)), float(turn), float(abs(c[2]))
+
+
+def moved_apart(
+    meas: FrameMeasurements,
+    dominant: RegistrationResult,
+    own: RegistrationResult,
+    config: ManagementConfig,
+) -> tuple[float, float, bool]:
+    """:func:`motion_difference`'s displacement and rotation, and whether they exceed the
+    split's minimum motion (``split_min_displacement_m``, growing with depth squared like
+    the registration's inlier threshold, or ``split_min_rotation_rad``)."""
+    shift, turn, depth = motion_difference(meas, dominant, own)
+    min_shift = config.split_min_displacement_m * max(1.0, depth**2)
+    return shift, turn, shift >= min_shift or turn >= config.split_min_rotation_rad
 
 
 def execute_split(

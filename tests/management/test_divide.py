@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from gtsam_ip.frontend.measurements import FrameMeasurements, PointMeasurements, Segment
-from gtsam_ip.management.divide import divide_segment
+from gtsam_ip.management.divide import MOVED, STILL, divide_by_motion, divide_segment
+from gtsam_ip.management.evidence import SampleFits
 from gtsam_ip.pipeline import Pipeline, PipelineConfig
 from gtsam_ip.sim.recorder import Recorder
 from gtsam_ip.types import FETCH_HEAD_CAMERA, RGBDFrame
@@ -245,3 +246,162 @@ def test_a_part_no_model_explains_is_its_own_when_a_map_matched_it():
     d = divide_segment(meas, 1, {"a": left, "b": upper}, matched=np.zeros_like(matched), **args)
     assert d is not None and set(d.parts) == {"a", "b"}
     assert set(np.unique(meas.segment_labels[meas.segment_labels >= 0])) == {1, d.parts["b"]}
+
+
+# ----------------------------------------------------------------------------------------
+# Dividing by motion: a pushed object and the neighbour it touched, one depth segment.
+
+
+def _fits(meas, stride, at_map, at_group, grey_map=None, grey_group=None):
+    """SampleFits on a regular grid of the dense image (``stride`` full-resolution pixels a
+    dense pixel) over segment 1, with the agreement (and intensity differences) a function
+    of the full-resolution column gives them."""
+    v, u = np.mgrid[1 : K.height // stride : 3, 1 : K.width // stride : 3]
+    u, v = u.ravel(), v.ravel()
+    uf, vf = u * stride, v * stride
+    keep = meas.segment_labels[vf, uf] == 1
+    u, v, uf = u[keep], v[keep], uf[keep]
+    agree = np.stack([at_map(uf), at_group(uf)])
+    nan = np.full(len(u), np.nan, np.float32)
+    grey = np.stack(
+        [
+            np.where(agree[0], nan if grey_map is None else grey_map(uf), np.nan),
+            np.where(agree[1], nan if grey_group is None else grey_group(uf), np.nan),
+        ]
+    ).astype(np.float32)
+    return SampleFits(u, v, agree, grey)
+
+
+def test_a_segment_is_divided_where_each_motion_explains_its_depth():
+    """The right box moved, the left one held still: the right box's samples agree only at
+    the group's motion, the left's only at the map's (with one wrong sample in twenty)."""
+    meas, _, _, uc = _two_touching_boxes()
+    rng = np.random.default_rng(1)
+
+    def noisy(mask):
+        flip = rng.random(len(mask)) < 0.05
+        return mask ^ flip
+
+    fits = _fits(meas, 2, lambda u: noisy(u < uc), lambda u: noisy(u >= uc))
+    owner = np.full(80, -1)
+    owner[:10] = 0  # ten of the left box's keypoints were the map's inliers
+    d = divide_by_motion(meas, 1, fits, 2, owner, 0.7, 0.1, 20, 5)
+    assert d is not None and set(d.parts) == {STILL, MOVED}
+    labels = meas.segment_labels
+    # The boundary is where the motions part, to a sample or two (3 dense pixels, 6 px).
+    assert (labels[200:300, 230 : uc - 8] == d.parts[STILL]).all()
+    assert (labels[200:300, uc + 8 : 400] == d.parts[MOVED]).all()
+    assert (meas.points.segment[:40] == d.parts[STILL]).all()
+    assert (meas.points.segment[40:] == d.parts[MOVED]).all()
+    p_moved = meas.segment_clouds[d.parts[MOVED]][0]
+    assert len(p_moved) and np.mean(p_moved[:, 2] > 0.84) > 0.95  # the right box's cloud
+
+
+def test_where_both_motions_fit_the_depth_the_intensity_decides():
+    """A face sliding along itself: every sample's depth agrees at both motions; the right
+    box's intensities fit the group's motion, the left's the map's."""
+    meas, _, _, uc = _two_touching_boxes()
+    both = lambda u: np.ones(len(u), bool)  # noqa: E731
+    fits = _fits(
+        meas,
+        2,
+        both,
+        both,
+        grey_map=lambda u: np.where(u < uc, 0.01, 0.2),
+        grey_group=lambda u: np.where(u < uc, 0.2, 0.01),
+    )
+    d = divide_by_motion(meas, 1, fits, 2, np.full(80, -1), 0.7, 0.1, 20, 5)
+    assert d is not None
+    assert (meas.segment_labels[200:300, uc + 8 : 400] == d.parts[MOVED]).all()
+    # Intensities that tell the motions apart by less than the ratio decide nothing.
+    meas, _, _, uc = _two_touching_boxes()
+    fits = _fits(
+        meas, 2, both, both, grey_map=lambda u: 0.1 + 0 * u, grey_group=lambda u: 0.09 + 0 * u
+    )
+    assert divide_by_motion(meas, 1, fits, 2, np.full(80, -1), 0.7, 0.1, 20, 5) is None
+    assert [s.id for s in meas.segments] == [1]
+
+
+def test_no_division_by_motion_when_one_part_is_a_sliver():
+    meas, _, _, _ = _two_touching_boxes()
+    before = meas.segment_labels.copy()
+    fits = _fits(meas, 2, lambda u: u < 236, lambda u: u >= 236)
+    assert divide_by_motion(meas, 1, fits, 2, np.full(80, -1), 0.7, 0.1, 5, 5) is None
+    np.testing.assert_array_equal(meas.segment_labels, before)
+    assert (meas.points.segment == 1).all()
+
+
+SLID_PAST = """\
+name: slid_past
+description: Two touching boxes side by side; the left one pushed away along the other.
+table:
+  size: [0.6, 1.0]
+  height: 0.72
+  friction: 0.5
+  texture: {type: procedural, seed: 101, style: wood}
+objects:
+  - name: pushed
+    kind: box
+    size: [0.08, 0.08, 0.12]
+    mass: 0.3
+    friction: 0.5
+    texture: {type: procedural, seed: 31}
+    pose: {x: -0.05, y: 0.041}
+  - name: still
+    kind: box
+    size: [0.08, 0.08, 0.12]
+    mass: 0.3
+    friction: 0.5
+    texture: {type: procedural, seed: 32, style: blobs}
+    pose: {x: -0.05, y: -0.041}
+robot:
+  base: {x: -0.8, y: 0.0, yaw_deg: 0}
+  torso_lift: 0.35
+  head_pan: 0.0
+  head_tilt: 0.75
+pushes:
+  - {start: [-0.1, 0.045], direction_deg: 0, distance: 0.06}
+"""
+
+
+@pytest.fixture(scope="module")
+def slid_past(tmp_path_factory):
+    path = tmp_path_factory.mktemp("scene") / "slid_past.yaml"
+    path.write_text(SLID_PAST)
+    with Recorder(path) as rec:
+        return list(rec.frames())
+
+
+def _run_moved(frames, divide):
+    base = PipelineConfig()
+    cfg = dataclasses.replace(
+        base, management=dataclasses.replace(base.management, divide_moved_segments=divide)
+    )
+    pipe = Pipeline(cfg)
+    for f in frames:
+        pipe.process(f)
+    return pipe, pipe.finish(len(frames))
+
+
+def test_a_pushed_box_touching_a_still_one_is_divided_off_and_splits(slid_past):
+    after = slid_past[1]
+    pipe, result = _run_moved(slid_past, divide=True)
+    meas = pipe.last_measurements
+    divided = [e for e in result.events if e["event"] == "segment_divided"]
+    assert [(e["frame"], e["by"]) for e in divided] == [(1, "motion")]
+    splits = [e for e in result.events if e["event"] == "split"]
+    assert len(splits) == 1 and splits[0]["frame"] == 1
+    (moved,) = splits[0]["moved"]
+    # The moved map's segment is the pushed box, and nearly nothing of the other.
+    inst = after.ground_truth.instance_mask
+    pushed_index = 0  # the scene's first object
+    (seg,) = splits[0]["segments"][moved]
+    ids, n = np.unique(inst[meas.segment_labels == seg], return_counts=True)
+    assert ids[np.argmax(n)] == pushed_index and n.max() / n.sum() > 0.95
+
+
+def test_without_the_division_by_motion_neither_box_splits_off(slid_past):
+    _, result = _run_moved(slid_past, divide=False)
+    assert not [e for e in result.events if e["event"] == "split"]
+    rejected = [e for e in result.events if e["event"] == "split_rejected"]
+    assert rejected and rejected[0]["test"] == "depth evidence"
