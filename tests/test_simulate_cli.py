@@ -116,6 +116,10 @@ def test_bench_runs_episodes_on_a_local_ray(tmp_path):
     assert "| one_object | random |" in table and "| all scenes | none |" in table
     for x in rows:
         assert (out / x["folder"] / "interactions.jsonl").is_file()
+        # When each discovered object's map began, in pushes made by then.
+        assert len(x["discovery_pushes"]) == x["discovered"]
+        assert all(0 <= k <= x["pushes"] for k in x["discovery_pushes"])
+    assert (out / "discovery_curve.png").stat().st_size > 0
     assert "episodes in" in r.stdout
 
 
@@ -216,7 +220,7 @@ def test_bench_exits_1_when_an_episode_failed(tmp_path, capsys, monkeypatch):
             {"scene": "one_object", "policy": "none", "seed": 0, "error": "SceneError: boom"},
         ]
         (out / "results.jsonl").write_text(json.dumps(rows[0]) + "\n")
-        return {"rows": rows, "table": bench.summarise(rows), "wall_s": 1.0}
+        return {"rows": rows, "table": bench.summarise(rows), "wall_s": 1.0, "same_discovery": []}
 
     monkeypatch.setattr(bench, "run_bench", one_failed)
     argv = ["bench", "one_object", "--policy", "none", "--out", str(tmp_path / "b")]

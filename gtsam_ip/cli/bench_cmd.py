@@ -26,8 +26,13 @@ no DIR):
                       first frame's segmentation alone discovers, the 'none' baseline),
                       purity of the discovered, pushes per object, grasps attempted and
                       succeeded, decision latency median and p95, wall time per
-                      interaction
-  DIR/bench.json      the table and the run's settings
+                      interaction; with 'random' and a policy of ours, the pushes
+                      each needed for the same discovery (per scene and seed, until
+                      the k-th object was discovered, k the fewer either found)
+  DIR/bench.json      the table, that comparison and the run's settings
+  DIR/discovery_curve.png
+                      the share of the objects discovered against the pushes made
+                      per object, one line per policy
 
 The scenes and the configurations are checked before Ray starts: a scene the closed loop
 cannot run (no 'robot:', a camera trajectory), a bad --config or --loop-config is one line
@@ -125,7 +130,12 @@ def check_scenes(names: list[str]) -> list[str]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from gtsam_ip.interaction.bench import format_table, import_ray, run_bench
+    from gtsam_ip.interaction.bench import (
+        format_comparison,
+        format_table,
+        import_ray,
+        run_bench,
+    )
     from gtsam_ip.interaction.config import load_interaction_config
     from gtsam_ip.io.atomic import atomic_output
     from gtsam_ip.pipeline import load_config
@@ -153,6 +163,8 @@ def run(args: argparse.Namespace) -> int:
             progress=say,
         )
     print(format_table(result["table"]))
+    for c in result["same_discovery"]:
+        print(format_comparison(c))
     rows = result["rows"]
     failed = sum("error" in r for r in rows)
     unpacked = sum("unpack_error" in r for r in rows)

@@ -5,7 +5,8 @@ results gathered as files and one table.
 episode (each task writes its episode folder under ``DIR/episodes/<scene>/<policy>/seed<k>``
 and returns its row), gathers the rows as they finish (a failed episode is reported with its
 error and the others go on), and writes ``DIR/results.jsonl`` (one row per episode),
-``DIR/table.md`` / ``table.csv`` (per scene and policy) and ``DIR/bench.json``. Ray is an
+``DIR/table.md`` / ``table.csv`` (per scene and policy), ``DIR/bench.json`` and
+``DIR/discovery_curve.png`` (the share discovered against pushes per object, per policy). Ray is an
 optional dependency (``pip install 'gtsam-ip[bench]'``): without it :func:`import_ray` says
 how to install it.
 """
@@ -138,9 +139,89 @@ def _run_into(task: EpisodeTask, folder: Path) -> dict[str, Any]:
         decision_ms=_interaction_values(folder, "decision_ms", executed_only=False),
         wall_s_interactions=_interaction_values(folder, "wall_s", executed_only=True),
         false_splits=m.get("false_splits"),
+        discovery_pushes=discovery_pushes(folder, objects),
         wall_s=round(time.perf_counter() - t0, 2),
     )
     return row
+
+
+def discovery_pushes(folder: Path, objects: list[dict[str, Any]]) -> list[int]:
+    """Per discovered object of an episode (``objects``: the evaluation's), how many pushes
+    had been made when the map that discovered it began (its ``map_created`` event's frame:
+    a push at frame k is seen at frame k + 1); ascending."""
+    began: dict[str, int] = {}
+    for line in (folder / "events.jsonl").read_text().splitlines():
+        e = json.loads(line)
+        if e.get("event") == "map_created":
+            began.setdefault(e["map"], int(e["frame"]))
+    pushed = [
+        int(d["frame"])
+        for d in map(json.loads, (folder / "interactions.jsonl").read_text().splitlines())
+        if d["kind"] == "push" and d["outcome"] != "refused"
+    ]
+    return sorted(
+        sum(1 for f in pushed if f < began[o["map_id"]])
+        for o in objects
+        if o["discovered"] and o.get("map_id") in began
+    )
+
+
+def same_discovery(rows: list[dict[str, Any]], a: str, b: str) -> dict[str, Any]:
+    """Pushes each of two policies needed for the same discovery: per (scene, seed) both ran,
+    the pushes until the k-th object was discovered, k the fewer objects either discovered
+    in that episode; summed over the episodes."""
+    ok = {(r["scene"], r["seed"], r["policy"]): r for r in rows if "error" not in r}
+    episodes = objects = pushes_a = pushes_b = 0
+    for (scene, seed, policy), ra in sorted(ok.items()):
+        rb = ok.get((scene, seed, b))
+        if policy != a or rb is None:
+            continue
+        da, db = ra.get("discovery_pushes") or [], rb.get("discovery_pushes") or []
+        k = min(len(da), len(db))
+        if k == 0:
+            continue
+        episodes, objects = episodes + 1, objects + k
+        pushes_a, pushes_b = pushes_a + da[k - 1], pushes_b + db[k - 1]
+    return {
+        "policies": [a, b],
+        "episodes": episodes,
+        "objects": objects,
+        "pushes": {a: pushes_a, b: pushes_b},
+    }
+
+
+def discovery_curve(
+    rows: list[dict[str, Any]], policy: str, step: float = 0.25, stop: float = 8.0
+) -> tuple[np.ndarray, np.ndarray]:
+    """The share of the objects discovered (over every episode of ``policy``) against the
+    pushes made per object of the scene: ``(x, share)`` at every ``step`` up to ``stop``."""
+    x = np.arange(0.0, stop + 1e-9, step)
+    found = np.zeros(len(x))
+    total = 0
+    for r in rows:
+        if r["policy"] != policy or "error" in r or not r["objects"]:
+            continue
+        total += r["objects"]
+        at = np.asarray(r.get("discovery_pushes") or [], dtype=float) / r["objects"]
+        found += (at[None, :] <= x[:, None] + 1e-9).sum(axis=1)
+    return x, found / max(total, 1)
+
+
+def comparisons(rows: list[dict[str, Any]], policies: list[str]) -> list[dict[str, Any]]:
+    """:func:`same_discovery` of every policy that pushes against the paper's (``random``),
+    when both ran."""
+    if "random" not in policies:
+        return []
+    return [same_discovery(rows, p, "random") for p in policies if p not in ("none", "random")]
+
+
+def format_comparison(c: dict[str, Any]) -> str:
+    """One line of :func:`same_discovery`'s result."""
+    a, b = c["policies"]
+    return (
+        f"for the same discovery ({c['objects']} objects over {c['episodes']} episodes, the "
+        f"fewer either found in each): {a} {c['pushes'][a]} pushes, {b} {c['pushes'][b]}"
+    )
 
 
 def _interaction_values(folder: Path, key: str, executed_only: bool) -> list[float]:
@@ -300,7 +381,9 @@ def run_bench(
     with (out / "results.jsonl").open("w") as f:
         for r in rows:
             f.write(json.dumps(r) + "\n")
-    (out / "table.md").write_text(format_table(table) + "\n")
+    compared = comparisons(rows, policies)
+    notes = "".join(f"\n- {format_comparison(c)}" for c in compared)
+    (out / "table.md").write_text(format_table(table) + ("\n" + notes if notes else "") + "\n")
     with (out / "table.csv").open("w", newline="") as f:
         w = csv.writer(f)
         w.writerow([k for k, _ in COLUMNS])
@@ -314,9 +397,18 @@ def run_bench(
         "failed": sum("error" in r for r in rows),
         "wall_s": round(wall, 1),
         "table": table,
+        "same_discovery": compared,
     }
+    _plot_curves(rows, policies, out / "discovery_curve.png")
     (out / "bench.json").write_text(json.dumps(doc, indent=2) + "\n")
-    return {"rows": rows, "table": table, "wall_s": wall}
+    return {"rows": rows, "table": table, "wall_s": wall, "same_discovery": compared}
+
+
+def _plot_curves(rows: list[dict[str, Any]], policies: list[str], path: Path) -> None:
+    from gtsam_ip.interaction.pictures import plot_discovery_curves
+
+    curves = {p: discovery_curve(rows, p) for p in policies}
+    plot_discovery_curves(curves, path)
 
 
 def _unpack(packed: bytes, folder: Path) -> None:

@@ -91,3 +91,22 @@ def plot_grasp(record, gripper, path: str | Path, title: str) -> None:
         fontsize=9,
     )
     fig.savefig(path)
+
+
+def plot_discovery_curves(
+    curves: dict[str, tuple[np.ndarray, np.ndarray]], path: str | Path
+) -> None:
+    """The share of the objects discovered against the pushes made per object, one line per
+    policy (``curves``: policy -> ``(x, share)``, :func:`~gtsam_ip.interaction.bench.
+    discovery_curve`)."""
+    fig = _figure(6.0, 4.0)
+    ax = fig.add_axes((0.11, 0.13, 0.85, 0.8))
+    for policy, (x, share) in curves.items():
+        ax.step(x, 100.0 * share, where="post", label=policy)
+    ax.set_xlabel("pushes per object")
+    ax.set_ylabel("objects discovered (%)")
+    ax.set_ylim(0, 100)
+    ax.set_xlim(0, float(max((x[-1] for x, _ in curves.values()), default=1.0)))
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower right", fontsize=8)
+    fig.savefig(path)
