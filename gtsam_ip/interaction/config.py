@@ -91,6 +91,15 @@ class InteractionConfig(ConfigSection):
         "them added since it was made (it moved as one body), is taken as singulated and "
         "a grasp is attempted.",
     )
+    grasp_stalled_pushes: int = bounded(
+        2,
+        0,
+        1000,
+        doc="A map pushed this many times since it last gained a keyframe (or was made) is "
+        "taken as singulated all the same, and a grasp is attempted: a keypoint-poor or "
+        "self-similar object, tracked by depth, whose views add no keyframe, would be "
+        "pushed until the budget is spent. 0: the keyframe rule alone (the paper's).",
+    )
     grasp_after_every_push: bool = bounded(
         False,
         doc="Attempt a grasp on a pushed map after every push, whatever its keyframes, and "

@@ -554,6 +554,7 @@ class EpisodeRunner:
             self.memory.pushed(h, start, plan.angle_rad)
             if h.kind == MAP and h.id in self.memory.maps:
                 self.memory.maps[h.id].pushes += 1
+                self.memory.maps[h.id].pushes_since_keyframe += 1
                 self.memory.maps[h.id].last_pushed_frame = scene.frame_index
                 self.memory.maps[h.id].grasp_due = True
         self._log(inter)

@@ -92,12 +92,17 @@ class MapMemory:
     #: The map's keyframes when its last grasp failed or found nothing to plan: the next
     #: waits for a keyframe more (the model changed: a push moved it, or a new view).
     failed_grasp_keyframes: int | None = None
+    #: Pushes of the map since it last gained a keyframe (or was made, or a grasp of it
+    #: failed), and its keyframes then.
+    pushes_since_keyframe: int = 0
+    keyframes_seen: int = 0
 
     def grasp_failed(self, keyframes: int) -> None:
         """A grasp of the map, then of ``keyframes`` keyframes, failed or found nothing
         to plan."""
         self.grasps_failed += 1
         self.failed_grasp_keyframes = keyframes
+        self.pushes_since_keyframe = 0
 
 
 @dataclass
@@ -148,7 +153,12 @@ class Memory:
         for h in scene.hypotheses:
             if h.kind == MAP and h.id not in self.maps:
                 # A map made by the last push's split moved in it.
-                self.maps[h.id] = MapMemory(scene.frame_index, h.keyframes, grasp_due=pushed)
+                self.maps[h.id] = MapMemory(
+                    scene.frame_index, h.keyframes, grasp_due=pushed, keyframes_seen=h.keyframes
+                )
+            elif h.kind == MAP and h.keyframes > self.maps[h.id].keyframes_seen:
+                self.maps[h.id].keyframes_seen = h.keyframes
+                self.maps[h.id].pushes_since_keyframe = 0
         if self.last_push is None:
             return
         k, centroid, spot, angle = self.last_push
@@ -176,7 +186,8 @@ class Memory:
 
     def singulated(self, h: Hypothesis, cfg: InteractionConfig) -> bool:
         """The paper's rule: enough keyframes, one of them added since the map was made (it
-        moved as one body), and grasps left to try. With ``grasp_after_every_push`` (the
+        moved as one body), and grasps left to try; or (``grasp_stalled_pushes``) a map
+        pushed that many times since it last gained a keyframe. With ``grasp_after_every_push`` (the
         paper's experiment): every map that moved in the last push, whatever its keyframes.
         Either way only a map that holds a segment of the latest frame: one that registered
         the frame by its keypoints while its object's segment went to another hypothesis
@@ -189,6 +200,8 @@ class Memory:
             return mem is not None and mem.grasp_due
         if mem is None or mem.grasps_failed >= cfg.max_grasp_attempts:
             return False
+        if cfg.grasp_stalled_pushes and mem.pushes_since_keyframe >= cfg.grasp_stalled_pushes:
+            return True  # pushed and still one map, its views adding no keyframe
         if mem.failed_grasp_keyframes is not None and h.keyframes <= mem.failed_grasp_keyframes:
             return False  # the same model that failed: push it first
         return h.keyframes >= cfg.grasp_min_keyframes and h.keyframes > mem.keyframes_when_seen
@@ -243,7 +256,7 @@ class RandomPolicy(Policy):
                 target, scene.other_centroids(h), scene.support, _boundary_weight()
             )
             pushes.append(PushCandidate(h.id, target, None, alpha_p, reason="random hypothesis"))
-        return Decision(grasp, _grasp_reason(cfg) if grasp else "", pushes)
+        return Decision(grasp, _grasp_reason(cfg, memory, grasp), pushes)
 
 
 class SingulatePolicy(Policy):
@@ -272,7 +285,7 @@ class SingulatePolicy(Policy):
         paper = RandomPolicy(cfg).decide(scene, memory, rng).pushes
         k = min(len(pushes), cfg.own_candidates_first)
         pushes = pushes[:k] + paper + pushes[k:]
-        return Decision(grasp, _grasp_reason(cfg) if grasp else "", pushes)
+        return Decision(grasp, _grasp_reason(cfg, memory, grasp), pushes)
 
     def _several_objects(self, h: Hypothesis, scene: SceneEstimate, memory: Memory) -> float:
         """How much pushing ``h`` should come first: more when it probably holds several
@@ -418,8 +431,17 @@ def _lasting_key(h: Hypothesis) -> str:
     return h.id if h.kind == MAP else f"{h.map_id}:cluster"
 
 
-def _grasp_reason(cfg: InteractionConfig) -> str:
-    return "moved in the last push" if cfg.grasp_after_every_push else "singulated (keyframes)"
+def _grasp_reason(cfg: InteractionConfig, memory: Memory, grasp: str | None) -> str:
+    """Why map ``grasp`` is grasped (``""`` for no grasp): :meth:`Memory.singulated`'s
+    rule that took it."""
+    if grasp is None:
+        return ""
+    if cfg.grasp_after_every_push:
+        return "moved in the last push"
+    mem = memory.maps[grasp]
+    if cfg.grasp_stalled_pushes and mem.pushes_since_keyframe >= cfg.grasp_stalled_pushes:
+        return f"singulated ({mem.pushes_since_keyframe} pushes without a new keyframe)"
+    return "singulated (keyframes)"
 
 
 def _kind(h: Hypothesis) -> str:

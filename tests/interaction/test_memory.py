@@ -106,3 +106,34 @@ def test_a_map_touching_another_hypothesis_is_not_grasped():
     assert memory.ready_to_grasp(touching, CFG) == []
     paper = InteractionConfig(grasp_needs_clearance=False)
     assert [h.id for h in memory.ready_to_grasp(touching, paper)] == ["m2"]
+
+
+def test_a_map_pushed_twice_without_a_new_keyframe_is_grasped_all_the_same():
+    """A keypoint-poor object's map, tracked by depth, adds no keyframe however often it is
+    pushed: after ``grasp_stalled_pushes`` pushes it counts as singulated; a new keyframe
+    starts the count again, and so does a failed grasp. 0: the keyframe rule alone."""
+
+    def pushed_then_seen(memory, h, frame, cfg):
+        memory.pushed(h, np.array([0.5, 0.0, 0.8]), 0.0)
+        memory.maps[h.id].pushes_since_keyframe += 1  # what EpisodeRunner._push records
+        memory.see(scene(frame, h), cfg)
+
+    poor = a_map("m2", [0.6, 0.0, 0.8], keyframes=1)
+    for cfg, expected in ((CFG, True), (InteractionConfig(grasp_stalled_pushes=0), False)):
+        memory = Memory()
+        memory.see(scene(0, poor), cfg)
+        pushed_then_seen(memory, poor, 1, cfg)
+        assert not memory.singulated(poor, cfg)
+        pushed_then_seen(memory, poor, 2, cfg)
+        assert memory.singulated(poor, cfg) is expected
+    memory = Memory()
+    memory.see(scene(0, poor), CFG)
+    pushed_then_seen(memory, poor, 1, CFG)
+    pushed_then_seen(memory, a_map("m2", [0.6, 0.0, 0.8], keyframes=2), 2, CFG)
+    assert memory.maps["m2"].pushes_since_keyframe == 0  # it gained a keyframe
+    pushed_then_seen(memory, a_map("m2", [0.6, 0.0, 0.8], keyframes=2), 3, CFG)
+    pushed_then_seen(memory, a_map("m2", [0.6, 0.0, 0.8], keyframes=2), 4, CFG)
+    stalled = a_map("m2", [0.6, 0.0, 0.8], keyframes=2)
+    assert memory.singulated(stalled, CFG)
+    memory.maps["m2"].grasp_failed(2)
+    assert not memory.singulated(stalled, CFG)
