@@ -265,17 +265,19 @@ def _sampled(img: DenseImage, config: ManagementConfig) -> _Sampled:
 def _labels(meas: FrameMeasurements, cur: DenseImage, u: np.ndarray, v: np.ndarray) -> np.ndarray:
     """The segment label at dense-image pixels (u, v): the full-resolution label at the
     block's centre pixel (the labels subsampled once per frame)."""
-    key = ("labels", id(meas.segment_labels))
-    small = cur.cache.get(key)
-    if small is None:
+    full = meas.segment_labels
+    key = ("labels", id(full))
+    kept = cur.cache.get(key)
+    # The entry holds its array alive: an id is unique only while its object lives (a
+    # division that is undone drops its labels, and the next division's could get the id).
+    if kept is None or kept[0] is not full:
         s = cur.stride
         h, w = cur.depth.shape
-        full = meas.segment_labels
         small = np.full((h, w), -1, np.int32)
         sub = np.ascontiguousarray(full[s // 2 :: s, s // 2 :: s][:h, :w], dtype=np.int32)
         small[: sub.shape[0], : sub.shape[1]] = sub
-        cur.cache[key] = small
-    return small[v, u]
+        kept = cur.cache[key] = (full, small)
+    return kept[1][v, u]
 
 
 @dataclass(frozen=True)

@@ -168,3 +168,18 @@ def test_the_significance_test_weighs_the_difference_against_both_covariances():
     assert x2 == pytest.approx(0.01**2 / 2e-6, rel=1e-6)  # 10 mm against sqrt(2) mm
     loose = np.diag([1e-6] * 3 + [1e-4] * 3)  # a group registered on a few points: 1 cm
     assert motion_chi2(np.eye(4), cov, make_T(t=(0.01, 0.0, 0.0)), loose) < chi2_threshold(0.999)
+
+
+def test_the_segment_labels_are_looked_up_in_the_frames_own_labels():
+    """The subsampled labels are cached per label array; a cache entry made for another array
+    that had the same id (an undone division's labels, freed) is not taken for this one's."""
+    from gtsam_ip.management.evidence import motion_fits
+
+    ref, cur = image(scene((100, 140))), image(scene((180, 220)))
+    meas = measurements(box_labels((180, 220)))
+    stale = np.zeros((H // 2, W // 2), np.int32)  # no pixel of segment 1
+    cur.cache[("labels", id(meas.segment_labels))] = (np.zeros_like(meas.segment_labels), stale)
+    fits = motion_fits(meas, cur, ref, [np.eye(4)], [1], CFG, sigma)
+    assert len(fits.u) > 0  # the box's samples, from its own labels
+    # At the map's motion (none) the moved box's depth does not agree with the reference.
+    assert fits.agree.shape == (1, len(fits.u)) and fits.agree.mean() < 0.05
