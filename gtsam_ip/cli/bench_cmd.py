@@ -32,7 +32,8 @@ no DIR):
   DIR/bench.json      the table, that comparison and the run's settings
   DIR/discovery_curve.png
                       the share of the objects discovered against the pushes made
-                      per object, one line per policy
+                      per object, one line per policy, the first frame's
+                      segmentation alone dashed
 
 The scenes and the configurations are checked before Ray starts: a scene the closed loop
 cannot run (no 'robot:', a camera trajectory), a bad --config or --loop-config is one line

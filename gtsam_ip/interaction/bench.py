@@ -408,7 +408,19 @@ def _plot_curves(rows: list[dict[str, Any]], policies: list[str], path: Path) ->
     from gtsam_ip.interaction.pictures import plot_discovery_curves
 
     curves = {p: discovery_curve(rows, p) for p in policies}
-    plot_discovery_curves(curves, path)
+    plot_discovery_curves(curves, path, first_frame_share(rows))
+
+
+def first_frame_share(rows: list[dict[str, Any]]) -> float | None:
+    """The share of the objects the first frame's segmentation alone discovers (the ``none``
+    baseline's figure; the same for every policy of a scene and seed), over the episodes of
+    one policy; None without any."""
+    policy = next((r["policy"] for r in rows if "error" not in r), None)
+    mine = [r for r in rows if r["policy"] == policy and "error" not in r]
+    objects = sum(r["objects"] for r in mine)
+    if not objects:
+        return None
+    return sum(int(r.get("baseline_discovered") or 0) for r in mine) / objects
 
 
 def _unpack(packed: bytes, folder: Path) -> None:

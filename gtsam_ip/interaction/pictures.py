@@ -94,15 +94,26 @@ def plot_grasp(record, gripper, path: str | Path, title: str) -> None:
 
 
 def plot_discovery_curves(
-    curves: dict[str, tuple[np.ndarray, np.ndarray]], path: str | Path
+    curves: dict[str, tuple[np.ndarray, np.ndarray]],
+    path: str | Path,
+    first_frame: float | None = None,
 ) -> None:
     """The share of the objects discovered against the pushes made per object, one line per
     policy (``curves``: policy -> ``(x, share)``, :func:`~gtsam_ip.interaction.bench.
-    discovery_curve`)."""
+    discovery_curve`), and the first frame's segmentation alone (``first_frame``, a share)
+    dashed."""
     fig = _figure(6.0, 4.0)
     ax = fig.add_axes((0.11, 0.13, 0.85, 0.8))
     for policy, (x, share) in curves.items():
         ax.step(x, 100.0 * share, where="post", label=policy)
+    if first_frame is not None:
+        ax.axhline(
+            100.0 * first_frame,
+            color="0.4",
+            linestyle="--",
+            linewidth=1,
+            label="first frame's segmentation alone",
+        )
     ax.set_xlabel("pushes per object")
     ax.set_ylabel("objects discovered (%)")
     ax.set_ylim(0, 100)

@@ -11,6 +11,7 @@ from gtsam_ip.interaction.bench import (
     comparisons,
     discovery_curve,
     discovery_pushes,
+    first_frame_share,
     format_comparison,
     same_discovery,
 )
@@ -89,3 +90,14 @@ def test_the_discovery_curve_is_the_share_found_by_pushes_per_object():
     np.testing.assert_allclose(x, [0, 0.5, 1, 1.5, 2])
     # Per object of the scene: ours found one at 0, one at 1.5, one at 2 (of four objects).
     np.testing.assert_allclose(share, [0.25, 0.25, 0.25, 0.5, 0.75])
+
+
+def test_the_first_frame_baseline_is_counted_once_per_scene_and_seed():
+    rows = [
+        {**_row("a", 0, "none", []), "baseline_discovered": 1},
+        {**_row("a", 0, "ours", [1]), "baseline_discovered": 1},
+        {**_row("b", 0, "none", [], objects=2), "baseline_discovered": 2},
+        {**_row("b", 0, "ours", [], objects=2), "baseline_discovered": 2},
+    ]
+    assert first_frame_share(rows) == 3 / 5
+    assert first_frame_share([]) is None
