@@ -1,4 +1,6 @@
-"""Dividing a segment that several maps register (method.md, decision 16).
+"""Dividing a segment of the frame that holds more than one object: by the maps' models when
+several maps register it (method.md, decision 16), by motion when one map matched it and
+only part of it moved (decision 17).
 
 Depth segmentation cannot part objects that touch: two objects that split off into maps of
 their own and still touch show as one segment, and both maps register it (each by its own
@@ -16,6 +18,15 @@ off. The registrations' per-segment counts are then tallied again, so that each 
 registers its own part only. A segment is divided only when every part is big
 enough (``divide_min_part_fraction`` of the segment's pixels); otherwise the guard decides as
 before.
+
+By motion (:func:`divide_by_motion`): a pushed object that slides along a neighbour and
+still touches it is one segment with the neighbour after the push. Its map matched the
+segment, and its keypoints that the map's motion does not explain register with the pushed
+object's motion, but the segment's pixels as a whole do not confirm that motion (the
+neighbour held still). Each pixel goes to the motion under which its depth (where both fit,
+its intensity) agrees with the map's latest frame: the part that moved and the part that
+held still. The pipeline keeps the division only when the moved part alone passes the
+split's tests, and undoes it (:func:`before_division`) otherwise.
 """
 
 from __future__ import annotations
