@@ -100,6 +100,15 @@ class InteractionConfig(ConfigSection):
         "self-similar object, tracked by depth, whose views add no keyframe, would be "
         "pushed until the budget is spent. 0: the keyframe rule alone (the paper's).",
     )
+    reborn_radius_m: float = bounded(
+        0.2,
+        0.0,
+        10.0,
+        doc="... and a map made on the frame after a push whose target's map was lost there "
+        "(a keypoint-poor object's map loses it when it moves; its new place starts another "
+        "map), the nearest to the target's centroid before the push and within this of it, "
+        "is that object's: it goes on counting the pushes without a keyframe.",
+    )
     grasp_after_every_push: bool = bounded(
         False,
         doc="Attempt a grasp on a pushed map after every push, whatever its keyframes, and "

@@ -96,6 +96,11 @@ class SceneEstimate:
     static_map: str | None = None
     #: The centre of the arm's reach (its first joint) in the base frame, when known.
     reach_centre_base: np.ndarray | None = None
+    #: Object maps still active that did not register the frame (not hypotheses: their
+    #: pose is stale), and the maps made on this frame: what the memory needs to tell a
+    #: pushed keypoint-poor object's new map from a split.
+    lost_maps: frozenset[str] = frozenset()
+    new_maps: frozenset[str] = frozenset()
 
     def by_id(self, hypothesis_id: str) -> Hypothesis:
         for h in self.hypotheses:
@@ -147,8 +152,14 @@ def estimate_scene(
 
     owners: dict[int, list[str]] = {} if snap is None else dict(snap.registered_to)
     hypotheses: list[Hypothesis] = []
+    lost: set[str] = set()
+    made: set[str] = set()
     for track in pipeline.maps.active():
         m = track.map
+        if not m.static and track.created_frame == frame:
+            made.add(m.id)
+        if not m.static and m.id not in exclude_maps and m.frame_pose(frame) is None:
+            lost.add(m.id)
         if m.static or m.id in exclude_maps or track.T_map_cam_last is None:
             continue
         points_map, _ = m.model_points()
@@ -216,6 +227,8 @@ def estimate_scene(
         touching=_touching(hypotheses, cfg.touch_distance_m),
         static_map=None if static is None else static.id,
         reach_centre_base=reach_centre_base,
+        lost_maps=frozenset(lost),
+        new_maps=frozenset(made),
     )
 
 

@@ -146,16 +146,43 @@ class Memory:
         checks whether it moved anything."""
         self.last_push = (h.id, h.centroid_base, np.asarray(start_base, dtype=float), float(angle))
 
+    def _reborn(self, scene: SceneEstimate, cfg: InteractionConfig) -> str | None:
+        """The map made on this frame that is the last push's target again: the pushed map
+        was lost on the frame (a keypoint-poor object's map loses it when it moves; its new
+        place starts another map), and this new map is the nearest to where the target was,
+        within ``reborn_radius_m``; None otherwise."""
+        if self.last_push is None:
+            return None
+        k, centroid = self.last_push[0], self.last_push[1]
+        if k not in scene.lost_maps or k not in self.maps:
+            return None
+        new = [
+            h
+            for h in scene.hypotheses
+            if h.kind == MAP and h.id in scene.new_maps and h.id not in self.maps
+        ]
+        if not new:
+            return None
+        near = min(new, key=lambda h: float(np.linalg.norm(h.centroid_base - centroid)))
+        if np.linalg.norm(near.centroid_base - centroid) > cfg.reborn_radius_m:
+            return None
+        return near.id
+
     def see(self, scene: SceneEstimate, cfg: InteractionConfig) -> None:
         """Take in a new scene estimate: maps seen for the first time, and whether the last
         push moved its hypothesis (a map by id, a cluster by a cluster where it was)."""
         pushed = self.last_push is not None
+        reborn = self._reborn(scene, cfg)
         for h in scene.hypotheses:
             if h.kind == MAP and h.id not in self.maps:
                 # A map made by the last push's split moved in it.
                 self.maps[h.id] = MapMemory(
                     scene.frame_index, h.keyframes, grasp_due=pushed, keyframes_seen=h.keyframes
                 )
+                if h.id == reborn and self.last_push is not None:
+                    # The pushed object's new map: its pushes without a keyframe go on.
+                    before = self.maps[self.last_push[0]]
+                    self.maps[h.id].pushes_since_keyframe = before.pushes_since_keyframe
             elif h.kind == MAP and h.keyframes > self.maps[h.id].keyframes_seen:
                 self.maps[h.id].keyframes_seen = h.keyframes
                 self.maps[h.id].pushes_since_keyframe = 0

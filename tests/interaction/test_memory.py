@@ -5,6 +5,8 @@ no segment in the frame is not grasped."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from gtsam_ip.interaction.config import InteractionConfig
@@ -137,3 +139,35 @@ def test_a_map_pushed_twice_without_a_new_keyframe_is_grasped_all_the_same():
     assert memory.singulated(stalled, CFG)
     memory.maps["m2"].grasp_failed(2)
     assert not memory.singulated(stalled, CFG)
+
+
+def test_a_pushed_objects_new_map_goes_on_counting_its_pushes_without_a_keyframe():
+    """A keypoint-poor object's map is lost when the object moves, and its new place starts
+    another map: that map, the nearest new one to where the pushed target was, inherits the
+    pushes without a keyframe. A map made by a split (the target retired, not lost), or too
+    far away, starts from 0."""
+
+    def after_push(memory, target, frame, *new, lost=True):
+        memory.pushed(target, np.array([0.5, 0.0, 0.8]), 0.0)
+        memory.maps[target.id].pushes_since_keyframe += 1  # what EpisodeRunner records
+        est = dataclasses.replace(
+            scene(frame, *new),
+            lost_maps=frozenset({target.id} if lost else ()),
+            new_maps=frozenset(h.id for h in new),
+        )
+        memory.see(est, CFG)
+
+    poor = a_map("m2", [0.6, 0.0, 0.8])
+    memory = Memory()
+    memory.see(scene(0, poor), CFG)
+    after_push(memory, poor, 1, a_map("m3", [0.68, 0.0, 0.8]), a_map("m4", [0.6, 0.4, 0.8]))
+    assert memory.maps["m3"].pushes_since_keyframe == 1
+    assert memory.maps["m4"].pushes_since_keyframe == 0  # beyond reborn_radius_m
+    after_push(memory, a_map("m3", [0.68, 0.0, 0.8]), 2, a_map("m5", [0.76, 0.0, 0.8]))
+    assert memory.maps["m5"].pushes_since_keyframe == 2
+    assert memory.singulated(a_map("m5", [0.76, 0.0, 0.8]), CFG)  # grasp_stalled_pushes
+
+    memory = Memory()
+    memory.see(scene(0, poor), CFG)
+    after_push(memory, poor, 1, a_map("m3", [0.68, 0.0, 0.8]), lost=False)  # a split
+    assert memory.maps["m3"].pushes_since_keyframe == 0
