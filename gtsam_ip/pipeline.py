@@ -329,11 +329,14 @@ class Pipeline:
         # Whether the camera moved is decided once, before any map's state is updated (the
         # same answer whatever the map order).
         camera_still = self._camera_still(regs, rescued)
+        # (map, segment) -> the segment's registration alone to the map on its unexplained
+        # matches, as the division by motion made it: the split plan's own, not made again.
+        alone: dict[tuple[str, int], RegistrationResult] = {}
         classes = self._classify(meas, regs, evidence)
         if cfg.management.divide_shared_segments:
             self._divide_shared(meas, regs, rescued, classes, evidence)
         if cfg.management.divide_moved_segments:
-            self._divide_moved(meas, regs, classes, evidence, dense_frame, camera_still)
+            self._divide_moved(meas, regs, classes, evidence, dense_frame, camera_still, alone)
         if evidence:
             self._contested_evidence(classes, evidence)
             for given_up in resolve_by_coverage(list(classes.values()), evidence, cfg.management):
@@ -407,6 +410,7 @@ class Pipeline:
                     T_map_still=track.dense_ref.T_map_cam
                     if track.map.static and track.dense_ref is not None
                     else None,
+                    alone={s: a for (j, s), a in alone.items() if j == k},
                 )
                 if plan.deferred:
                     self._event(meas, "split_deferred", map=k, segments=plan.deferred)
@@ -668,13 +672,15 @@ class Pipeline:
         evidence: dict[str, MapEvidence],
         dense_frame: DenseImage | None,
         camera_still: bool,
+        alone: dict[tuple[str, int], RegistrationResult],
     ) -> None:
         """Matched cluster segments that hold a part that moved with a motion of its own and
         a part that held still with their map (a pushed object and a neighbour it touches)
         divided by motion (:func:`~gtsam_ip.management.divide.divide_by_motion`), where the
         segment's pixels as a whole do not confirm the motion and the moved part alone
         passes the split's tests; then the counts, evidence and classes again. ``meas``,
-        ``classes`` and ``evidence`` are updated."""
+        ``classes`` and ``evidence`` are updated; ``alone`` gets each segment's registration
+        alone (:func:`plan_split`'s ``alone``), none of a segment a division changed."""
         cfg = self.config
         mc = cfg.management
         if dense_frame is None or not mc.evidence:
@@ -706,6 +712,7 @@ class Pipeline:
                     seed=cfg.seed + meas.frame_index,
                     matches=unexplained,
                 )
+                alone[(k, s)] = own
                 if not own.success or not moved_apart(meas, r, own, mc)[2]:
                     continue
                 whole = dense_confirmation(
@@ -770,6 +777,10 @@ class Pipeline:
                 ):
                     undo.restore(meas, s)
                     continue
+                # The segment's keypoints changed for every map: its registrations are stale.
+                for key in [key for key in alone if key[1] == s]:
+                    del alone[key]
+                alone[(k, part[0])] = again
                 divided.append(d)
                 self._event(meas, "segment_divided", map=k, by="motion", **d.to_dict())
         if divided:

@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
 import gtsam
@@ -115,6 +115,7 @@ def plan_split(
     judge: Callable[[list[int], RegistrationResult], dict] | None = None,
     camera_moving: bool = False,
     T_map_still: np.ndarray | None = None,  # noqa: N803
+    alone: Mapping[int, RegistrationResult] | None = None,
 ) -> SplitPlan:
     """Register the matched segments alone and group them by motion (module docstring).
 
@@ -125,7 +126,10 @@ def plan_split(
     ``camera_moving``: the camera moved between the map's latest frame and this one, so no
     group splits off unless it held still where that frame saw it (``T_map_still``, the
     latest frame's pose; None: none may). A matched segment whose keypoints are not where
-    that pose puts them is rejected (``camera moving``) without being registered alone."""
+    that pose puts them is rejected (``camera moving``) without being registered alone.
+
+    ``alone``: segments already registered alone exactly as here (the same landmarks,
+    unexplained matches and seed: the division by motion's), taken instead of again."""
     if config.split_mode == "plain":
         return SplitPlan(
             parent.id,
@@ -152,7 +156,9 @@ def plan_split(
         ):
             stationary.append({"segments": [s], "test": "camera moving"})
             continue
-        r = register_segments(meas, view, [s], reg_config, seed=seed, matches=unexplained)
+        r = None if alone is None else alone.get(s)
+        if r is None:
+            r = register_segments(meas, view, [s], reg_config, seed=seed, matches=unexplained)
         if r.success:
             posed.append((s, r))
         else:
