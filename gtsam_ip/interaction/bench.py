@@ -36,6 +36,7 @@ COLUMNS = (
     ("discovered", "discovered"),
     ("discovered_share", "discovered %"),
     ("first_frame_discovered", "first frame alone"),
+    ("fallen", "fell off"),
     ("purity", "purity"),
     ("pushes_per_object", "pushes / object"),
     ("grasps_attempted", "grasps tried"),
@@ -139,6 +140,7 @@ def _run_into(task: EpisodeTask, folder: Path) -> dict[str, Any]:
         decision_ms=_interaction_values(folder, "decision_ms", executed_only=False),
         wall_s_interactions=_interaction_values(folder, "wall_s", executed_only=True),
         false_splits=m.get("false_splits"),
+        fallen=e.get("objects_fallen", []),
         discovery_pushes=discovery_pushes(folder, objects),
         wall_s=round(time.perf_counter() - t0, 2),
     )
@@ -263,6 +265,8 @@ def _aggregate(scene: str, policy: str, rows: list[dict]) -> dict[str, Any]:
         "discovered_share": None if not objects else round(100.0 * found / objects, 1),
         # The first frame's segmentation alone, scored as the maps are: the `none` baseline.
         "first_frame_discovered": sum(int(r.get("baseline_discovered") or 0) for r in ok),
+        # Objects the robot pushed or knocked off the table (ground truth).
+        "fallen": sum(len(r.get("fallen") or []) for r in ok),
         "purity": None if not purities else round(float(np.mean(purities)), 4),
         "pushes_per_object": None
         if not objects

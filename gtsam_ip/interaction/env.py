@@ -149,9 +149,7 @@ class TabletopEnv:
             outcome.rise_m = {n: float(w.object_pose(n)[2, 3] - z_before[n]) for n in outcome.held}
         if result.holding and not put_back:
             w.take_away_held()  # the physical act of carrying it off, not a perception
-            w.undo_grasp(plan, put_down=False)
-        else:
-            w.undo_grasp(plan, put_down=True)
+        w.undo_grasp(plan)
         w.tuck()
         w.settle()
         outcome.duration_s = result.duration_s
@@ -161,6 +159,10 @@ class TabletopEnv:
     def truth_objects(self):
         """Scoring: the objects' ground-truth records (index, name, shape, mesh)."""
         return self.world.objects()
+
+    def truth_fallen(self) -> list[str]:
+        """Scoring: the objects that fell off the table so far."""
+        return sorted(self.world.fallen_objects)
 
     def close(self) -> None:
         self.world.close()

@@ -148,6 +148,8 @@ class EpisodeResult:
     wall_s: float = 0.0
     #: The maps the robot grasped and took away (retired as ``grasped``), as it knows them.
     grasped_maps: list[str] = field(default_factory=list)
+    #: Ground truth (scoring; empty without it): the objects that fell off the table.
+    objects_fallen: list[str] = field(default_factory=list)
 
     @property
     def pushes(self) -> int:
@@ -178,6 +180,7 @@ class EpisodeResult:
             "grasps_attempted": self.grasps_attempted,
             "grasps_succeeded": self.grasps_succeeded,
             "grasped_maps": sorted(self.grasped_maps),
+            "objects_fallen": sorted(self.objects_fallen),
             "decision_ms_median": _q(lat, 50),
             "decision_ms_p95": _q(lat, 95),
             "wall_s_per_interaction": _q(wall, 50),
@@ -382,6 +385,7 @@ class EpisodeRunner:
             renderer=env.renderer,
             wall_s=time.perf_counter() - t_episode,
             grasped_maps=sorted(self.memory.grasped & {m.id for m in run.maps}),
+            objects_fallen=env.truth_fallen() if env.record_truth else [],
         )
 
     def _budget(self) -> int:

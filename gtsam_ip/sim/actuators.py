@@ -506,21 +506,23 @@ class FetchArm(Actuator):
         holding = gap > w.config.grasp_min_gap_m
         return GraspResult(True, holding, gap, "", w.sim_time_s - t0)
 
-    def undo_grasp(self, plan: GraspPlan, put_down: bool) -> float:
-        """After :meth:`execute_grasp`: lower the object back along the lift when
-        ``put_down`` (else release where the hand is), open the fingers, back out along the
-        reach; return the simulated time. The arm then stays at the pre-grasp pose."""
+    def undo_grasp(self, plan: GraspPlan) -> float:
+        """After :meth:`execute_grasp`: lower the hand back along the lift (putting down
+        what it still holds), open the fingers, back out along the reach and return along
+        the plan's approach, reversed, to where it started (the rest pose); return the
+        simulated time. The way back is the plan's own,
+        checked against the scene when it was planned: a joint-space line from the
+        pre-grasp pose to the tuck sweeps through the objects beside the grasped one and
+        throws them off the table."""
         from gtsam_ip.robot.trajectory import reversed_trajectory
 
         w = self.world
         t0 = w.sim_time_s
-        if put_down:
-            for traj in reversed(plan.trajectory("lift")):
-                self._run(reversed_trajectory(traj))
+        for traj in reversed(plan.trajectory("lift")):
+            self._run(reversed_trajectory(traj))
         self.set_gripper(plan.opening_m)
-        if put_down:
-            for traj in reversed(plan.trajectory("reach")):
-                self._run(reversed_trajectory(traj))
+        for traj in reversed(plan.trajectory("approach") + plan.trajectory("reach")):
+            self._run(reversed_trajectory(traj))
         return w.sim_time_s - t0
 
     # ---------------------------------------------------------------------- the planner

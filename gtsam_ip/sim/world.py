@@ -687,12 +687,12 @@ class World:
             raise ConfigError(f"{self.scene.label}: a planned grasp needs the Fetch's arm")
         return self.actuator.execute_grasp(plan, hold_s)
 
-    def undo_grasp(self, plan, put_down: bool = False) -> float:
-        """After :meth:`execute_grasp`: put the object back down (``put_down``) or release
-        it where it is, and back out; return the simulated time."""
+    def undo_grasp(self, plan) -> float:
+        """After :meth:`execute_grasp`: put down what the hand still holds, open, and go
+        back to the rest pose the way the plan came; return the simulated time."""
         if not isinstance(self.actuator, FetchArm):
             raise ConfigError(f"{self.scene.label}: a planned grasp needs the Fetch's arm")
-        return self.actuator.undo_grasp(plan, put_down)
+        return self.actuator.undo_grasp(plan)
 
     def take_away_held(self) -> list[str]:
         """Set aside (:meth:`set_aside`) whatever the gripper's fingers hold; the names."""
@@ -717,6 +717,12 @@ class World:
     @property
     def set_aside_objects(self) -> frozenset[str]:
         return frozenset(self._set_aside)
+
+    @property
+    def fallen_objects(self) -> frozenset[str]:
+        """The objects found off the table (below it by ``fallen_below_m``) when the scene
+        settled: pushed or knocked over its edge."""
+        return frozenset(self._fallen)
 
     def joint_positions(self) -> dict[str, float]:
         """The robot's joint positions (empty with the finger)."""

@@ -241,6 +241,47 @@ def test_gripper_grasp_and_the_step_api(tmp_path):
         assert not world.grasp(far).completed and world.joint_positions() == before
 
 
+def test_after_a_grasp_the_arm_goes_back_the_way_it_came_and_leaves_a_neighbour_alone(
+    tmp_path,
+):
+    data = arm_scene_data(objects=("tea_box", "cracker_box"))
+    block, other = sorted(data["objects"], key=lambda o: o["name"] != "tea_box")
+    block.update(name="block", size=[0.05, 0.05, 0.1], mass=0.1, friction=0.8)
+    block["pose"].update(x=-0.12, y=0.0)
+    other["pose"].update(x=-0.12, y=0.18)
+    T_world_gripper = np.eye(4)  # noqa: N806
+    T_world_gripper[:3, :3] = np.column_stack([[0, 0, -1.0], [0, 1, 0], [1, 0, 0]])
+    T_world_gripper[:3, 3] = [-0.12, 0.0, 0.08]
+    with World(scene_of(data, tmp_path), renderer="tiny") as world:
+        arm = world.actuator
+        neighbour = other["name"]
+        before = centre(world, neighbour)
+        plan = arm.planner.plan_grasp(
+            arm.T_base_world @ T_world_gripper,
+            arm.support(),
+            arm.obstacles(),
+            target_name="block",
+            q_start=arm.q(),
+        )
+        assert plan.ok, plan
+        assert world.execute_grasp(plan).holding
+        world.undo_grasp(plan)
+        # Back at the rest pose along the plan's own (checked) approach, reversed: no
+        # unchecked joint-space line from beside the objects.
+        assert_tucked(world, atol=5e-3)
+        world.settle()
+        assert np.linalg.norm(centre(world, neighbour) - before) < 0.005
+        assert centre(world, "block")[2] == pytest.approx(0.05, abs=0.01)  # put back down
+        assert world.fallen_objects == frozenset()
+        # An object off the table is reported as fallen once the scene settles.
+        body = world.object_ids[world.scene.object_index(neighbour)]
+        world._p.resetBasePositionAndOrientation(
+            body, [0.0, 3.0, -1.0], [0, 0, 0, 1], physicsClientId=world.client
+        )
+        world.settle()
+        assert world.fallen_objects == frozenset({neighbour})
+
+
 def test_the_finger_cannot_grasp_and_the_robot_must_clear_the_table():
     with World(load_scene(SCENES_DIR / "one_object.yaml"), renderer="tiny") as world:
         assert world.pusher == "finger" and world.joint_positions() == {}
