@@ -324,6 +324,17 @@ class Pipeline:
             self._hold_to_kinematics(meas, regs, rescued, priors)
         for k, (how, inliers, _) in self._recovered.items():
             self._event(meas, "tracking_recovered", map=k, how=how, inliers=inliers)
+        if dense_frame is not None:
+            for k, (segment, fitness, agreement) in self.dense.relocalised.items():
+                if k in rescued:  # (its evidence held)
+                    self._event(
+                        meas,
+                        "tracking_relocalised_by_depth",
+                        map=k,
+                        segment=segment,
+                        fitness=round(fitness, 3),
+                        agreement=round(agreement, 3),
+                    )
 
         # 2. Classification (Algorithm 1, extended by depth) and the contamination guard (eq. 5).
         # Whether the camera moved is decided once, before any map's state is updated (the

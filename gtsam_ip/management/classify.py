@@ -15,8 +15,8 @@ For frame i and each map k every non-ignored segment falls in exactly one of thr
   again but did not follow its motion;
 - unmatched S_u^k: the rest.
 
-A map whose registration failed has no registered segments (its matched set is still
-computed: J does not depend on the pose).
+A map whose registration failed has no registered segments by keypoints (its matched set
+is still computed: J does not depend on the pose).
 
 Depth evidence (:mod:`gtsam_ip.management.evidence`, ``ManagementConfig.evidence``) extends
 the classification where keypoints cannot speak: the paper's |S| >= 20 stays the rule for
@@ -24,7 +24,10 @@ keypoint evidence alone, and a keypoint-poor segment (ignored by Algorithm 1) is
 
 - registered to the map (``dense``) when its depth agrees with the map's latest frame at the
   map's pose (``dense_registered_fraction`` over ``dense_min_coverage`` of it), so that an
-  object map with few keypoints keeps its segment;
+  object map with few keypoints keeps its segment; so is any segment that agrees with a
+  map whose keypoints failed on the frame but which the dense step or the kinematics
+  tracked (a static map on a plain table keeps its table when a textured object's push
+  leaves it too few inliers);
 - ``changed`` for the map when its depth disagrees with what the map saw (``change_fraction``):
   something moved there; against the static map such a segment starts a map of its own.
 
@@ -121,6 +124,18 @@ def classify_frame(
             if use_evidence and s.id not in out.changed and evidence.agrees(s.id, config):
                 out.registered.add(s.id)
                 out.dense.add(s.id)
+            continue
+        if (
+            not registration.success
+            and use_evidence
+            and s.id not in out.changed
+            and evidence.agrees(s.id, config)
+        ):
+            # A map tracked on this frame by the dense step or the kinematics alone (its
+            # evidence is at that pose): a segment where it saw it is still its own, not a
+            # novel one for another map to take.
+            out.registered.add(s.id)
+            out.dense.add(s.id)
             continue
         counts = registration.per_segment.get(s.id)
         if counts is None:

@@ -330,6 +330,55 @@ class ManagementConfig(ConfigSection):
     dense_min_coverage: float = bounded(
         0.5, 0.0, 1.0, doc="... and the map could tell about at least this share of its pixels."
     )
+    depth_relocalise: bool = bounded(
+        True,
+        doc="An object map that neither its keypoints nor the dense step (from rest) track on "
+        "a frame, its object pushed away, is looked for by depth: its latest frame's points "
+        "aligned by ICP onto a segment near where it was (registration/depth_relocalise.py), "
+        "kept when the map's evidence then agrees (depth_relocalise_agreement). Like the "
+        "dense step's rescue, it records the frame and keeps the segment; it adds no keyframe.",
+    )
+    depth_relocalise_radius_m: float = bounded(
+        0.2,
+        0.0,
+        2.0,
+        doc="... segments whose centroid is within this of the object's at rest are tried "
+        "(a push moves it about push_distance_m) ...",
+    )
+    depth_relocalise_candidates: int = bounded(
+        3, 1, 100, doc="... at most this many, the nearest first ..."
+    )
+    depth_relocalise_coarse_m: float = bounded(
+        0.03,
+        0.001,
+        0.5,
+        doc="... aligned by point-to-plane ICP at this correspondence distance (m), then ...",
+    )
+    depth_relocalise_fine_m: float = bounded(0.01, 0.001, 0.5, doc="... at this one (m) ...")
+    depth_relocalise_fitness: float = bounded(
+        0.6,
+        0.0,
+        1.0,
+        doc="... kept when at least this share of the object's points finds a correspondence "
+        "at the fine distance ...",
+    )
+    depth_relocalise_coverage: float = bounded(
+        0.6,
+        0.0,
+        1.0,
+        doc="... and at least this share of the segment's finds one among them (the segment "
+        "is the object, not a larger one it fits into) ...",
+    )
+    depth_relocalise_agreement: float = bounded(
+        0.8,
+        0.0,
+        1.0,
+        doc="... and at least this share of what the map's latest frame can tell about the "
+        "frame at the new pose agrees.",
+    )
+    depth_relocalise_voxel_m: float = bounded(
+        0.005, 0.0, 0.1, doc="Both clouds are thinned to voxels of this size for the ICP (m)."
+    )
 
     # --- the robot's kinematics (frames with T_base_cam)
     kinematic_prior: bool = bounded(

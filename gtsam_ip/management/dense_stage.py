@@ -59,6 +59,7 @@ from gtsam_ip.registration.dense import (
     sparse_sigma_m,
 )
 from gtsam_ip.registration.dense import align as dense_align
+from gtsam_ip.registration.depth_relocalise import relocalise
 from gtsam_ip.registration.register import register_at_pose
 from gtsam_ip.registration.types import RegistrationResult
 from gtsam_ip.types import RGBDFrame
@@ -84,6 +85,10 @@ class DenseStage:
         self.kinematics = (
             management if management is not None and management.kinematic_prior else None
         )
+        #: The frame's object maps found by depth (``depth_relocalise``): map -> (segment,
+        #: ICP fitness, depth agreement); reset by :meth:`refine`.
+        self.relocalised: dict[str, tuple[int, float, float]] = {}
+        self._claimed: set[int] = set()  # the last object rescue's segments (refine)
 
     def image(self, frame: RGBDFrame) -> DenseImage:
         """The frame prepared for dense alignment."""
@@ -164,6 +169,7 @@ class DenseStage:
         cfg = self.config
         img, guessed = self.frame_image(meas)
         rescued: dict[str, np.ndarray] = {}
+        self.relocalised = {}
         objects_lost: list[str] = []
         for k, fr in regs.items():
             track, r = maps[k], fr.result
@@ -218,8 +224,21 @@ class DenseStage:
             fused = fuse(ref.T_map_cam @ T_ref_cur, r.T_map_cam, sigma, cfg.dense_sigma_m)
             track.dense_links[meas.frame_index] = (ref.frame_index, T_ref_cur, sigma)
             fr.result = dataclasses.replace(r, T_map_cam=fused)
+        # Lost object maps: each at rest or by its dense step first, then (by depth) the
+        # pushed ones, on segments no other map has taken.
+        claimed: set[int] = set()
+        pending = []
         for k in objects_lost if cfg.dense_rescue else []:
-            self._rescue_object(meas, img, maps[k], regs, rescued, guessed.get(k), maps)
+            start = self._rescue_object(meas, img, maps[k], regs, rescued, guessed.get(k), maps)
+            if start is not None:
+                pending.append((k, start))
+            elif k in rescued:
+                claimed |= self._claimed
+        for k, start in pending:
+            T_cur_ref = self._relocalise_by_depth(meas, img, maps[k], start, regs, claimed)  # noqa: N806
+            if T_cur_ref is not None:
+                self._rescue(meas, maps[k], T_cur_ref, rescued)
+                claimed |= self._claimed
         return img, rescued
 
     def pose_replaced(
@@ -245,11 +264,14 @@ class DenseStage:
         track.dense_links[meas.frame_index] = (ref.frame_index, T_ref_cur, np.inf)
         track.sparse_weight = 0.0
 
-    def _rescue_object(self, meas, img, track, regs, rescued, guess, maps) -> None:
+    def _rescue_object(self, meas, img, track, regs, rescued, guess, maps) -> np.ndarray | None:
         """An object map the sparse registration lost (few keypoints): if it is where the
         camera's motion since its latest frame puts it (objects rest between pushes: the
         static map's motion, else the constant-velocity guess, else none), that pose;
-        else its dense step from there."""
+        else its dense step from there, when its evidence then agrees (with
+        ``depth_relocalise`` on). Returns the pose at rest (``T_cur_ref``) when neither
+        holds and the object may be looked for by depth (:meth:`_relocalise_by_depth`),
+        else None; ``_claimed`` holds the segments a rescue's evidence agrees with."""
         ref = track.dense_ref
         start = self._at_rest(meas, track, regs, rescued, maps)
         if start is None:
@@ -260,12 +282,64 @@ class DenseStage:
         fit = evidence_lib.compare(meas, img, ref.image, start, m, self.depth_sigma)
         if fit.valid and fit.agreement >= m.dense_registered_fraction:
             self._rescue(meas, track, start, rescued)
-            return
+            self._claimed = _agreeing(fit, m)
+            return None
         T_cur_ref = dense_align(  # noqa: N806
             ref.image, img, start, self.for_step(start), self.depth_sigma, small=True
         )
+        if T_cur_ref is not None and m.depth_relocalise:
+            fit = evidence_lib.compare(meas, img, ref.image, T_cur_ref, m, self.depth_sigma)
+            if not (fit.valid and fit.agreement >= m.depth_relocalise_agreement):
+                T_cur_ref = None  # noqa: N806 - the step from rest missed: the object moved
         if T_cur_ref is not None:
             self._rescue(meas, track, T_cur_ref, rescued)
+            self._claimed = _agreeing(fit, m) if m.depth_relocalise else set()
+            return None
+        return start if m.depth_relocalise else None
+
+    def _relocalise_by_depth(self, meas, img, track, start, regs, claimed) -> np.ndarray | None:
+        """``T_cur_ref`` of a pushed object map found by depth alone
+        (:mod:`gtsam_ip.registration.depth_relocalise`) from ``start`` (the object at rest):
+        the best candidate whose evidence agrees (``depth_relocalise_agreement``); None
+        when none does. Segments another map registers by keypoints, or a rescued map's
+        evidence agrees with (``claimed``), are not tried; ``_claimed`` holds the segments
+        the pose found agrees with."""
+        m = self.management
+        ref = track.dense_ref
+        p_ref = evidence_lib.sampled_points(ref.image, m)
+        p_rest = p_ref @ start[:3, :3].T + start[:3, 3]
+        taken = set(claimed) | {
+            s
+            for k, fr in regs.items()
+            if k != track.id and fr.result.success
+            for s, c in fr.result.per_segment.items()
+            if c.num_inliers >= m.min_registered_inliers
+        }
+        clouds = [
+            (s.id, meas.segment_clouds[s.id][0])
+            for s in meas.segments
+            if s.kind != "plane" and s.id not in taken and s.id in meas.segment_clouds
+        ]
+        found = relocalise(
+            p_rest,
+            clouds,
+            radius_m=m.depth_relocalise_radius_m,
+            coarse_m=m.depth_relocalise_coarse_m,
+            fine_m=m.depth_relocalise_fine_m,
+            min_fitness=m.depth_relocalise_fitness,
+            min_coverage=m.depth_relocalise_coverage,
+            voxel_m=m.depth_relocalise_voxel_m,
+            max_candidates=m.depth_relocalise_candidates,
+            threads=self.config.dense_threads,
+        )
+        for c in found:
+            T_cur_ref = c.M_cur @ start  # noqa: N806
+            fit = evidence_lib.compare(meas, img, ref.image, T_cur_ref, m, self.depth_sigma)
+            if fit.valid and fit.agreement >= m.depth_relocalise_agreement:
+                self.relocalised[track.id] = (c.segment, c.fitness, fit.agreement)
+                self._claimed = _agreeing(fit, m) | {c.segment}
+                return T_cur_ref
+        return None
 
     @staticmethod
     def _at_rest(meas, track, regs, rescued, maps) -> np.ndarray | None:
@@ -358,6 +432,11 @@ class DenseStage:
             track.dense_ref = DenseReference(
                 meas.frame_index, img.masked(mask), T, step, track.sparse_weight
             )
+
+
+def _agreeing(fit: MapEvidence, config: ManagementConfig) -> set[int]:
+    """The segments ``fit`` says are where the map saw them."""
+    return {s for s in fit.segments if fit.agrees(s, config)}
 
 
 def reference_mask(

@@ -262,6 +262,11 @@ def _sampled(img: DenseImage, config: ManagementConfig) -> _Sampled:
     return cache[key]
 
 
+def sampled_points(img: DenseImage, config: ManagementConfig) -> np.ndarray:
+    """The points (N, 3, in the image's camera) of the pixels the evidence samples in ``img``."""
+    return _sampled(img, config).p
+
+
 def _labels(meas: FrameMeasurements, cur: DenseImage, u: np.ndarray, v: np.ndarray) -> np.ndarray:
     """The segment label at dense-image pixels (u, v): the full-resolution label at the
     block's centre pixel (the labels subsampled once per frame)."""

@@ -15,7 +15,7 @@ from gtsam_ip.management.config import ManagementConfig
 from gtsam_ip.management.evidence import agreement, compare
 from gtsam_ip.management.motion_test import chi2_threshold, dense_confirmation, motion_chi2
 from gtsam_ip.registration.dense import DenseImage
-from gtsam_ip.registration.types import RegistrationResult
+from gtsam_ip.registration.types import RegistrationResult, SegmentCounts
 from gtsam_ip.types import FETCH_HEAD_CAMERA
 
 H, W = 240, 320  # the dense stage's resolution of a 640 x 480 frame
@@ -92,6 +92,22 @@ def test_a_box_that_stayed_agrees_and_is_registered_by_depth_when_keypoint_poor(
     assert classify_frame(meas, "m0", reg, CFG, None).registered == set()
     off = dataclasses.replace(CFG, evidence=False)
     assert classify_frame(meas, "m0", reg, off, ev).registered == set()
+
+
+def test_a_map_tracked_by_depth_alone_keeps_the_segments_that_agree_with_it():
+    # The static map's keypoints failed on the frame (a plain table, a textured object
+    # pushed) but the dense step tracked it: its wall, where it saw it, is still its own,
+    # not a novel segment for an object map to take; the box that moved is not.
+    ref, cur = image(scene((100, 140))), image(scene((180, 220)))
+    meas = measurements(box_labels((180, 220)), points={0: 100, 1: 100})
+    ev = compare(meas, cur, ref, np.eye(4), CFG, sigma)
+    failed = RegistrationResult.failure("too few inliers")
+    failed.per_segment = {0: SegmentCounts(100, 0, 4), 1: SegmentCounts(100, 0, 3)}
+    classes = classify_frame(meas, "m0", failed, CFG, ev)
+    assert classes.registered == {0} and classes.dense == {0}
+    assert classes.unmatched == {1} and 1 in classes.changed
+    # Without evidence (no pose of the frame), a failed map registers nothing.
+    assert classify_frame(meas, "m0", failed, CFG, None).registered == set()
 
 
 def test_a_wrong_pose_disagrees_with_everything_and_gives_no_evidence():
