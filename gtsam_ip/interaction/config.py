@@ -198,6 +198,33 @@ class InteractionConfig(ConfigSection):
         doc="... as is one whose hand starts within this of a start the planner refused (m).",
     )
     # ------------------------------------------------------------- the policies' choices
+    several_objects_weight: float = bounded(
+        1.0,
+        0.0,
+        100.0,
+        doc="'singulate': how much pushing a hypothesis gains for each object proposal it "
+        "holds beyond one ...",
+    )
+    unmoved_weight: float = bounded(
+        1.5,
+        0.0,
+        100.0,
+        doc="... for being a cluster of the static map (it never moved: the objects in it "
+        "are not discovered yet) ...",
+    )
+    unconfirmed_weight: float = bounded(
+        0.5,
+        0.0,
+        100.0,
+        doc="... for being an object map that has not moved as one body since it was made "
+        "(it may still hold several objects) ...",
+    )
+    neighbour_weight: float = bounded(
+        0.5,
+        0.0,
+        100.0,
+        doc="... and for each other hypothesis it touches.",
+    )
     free_space_weight: float = bounded(
         0.5,
         0.0,

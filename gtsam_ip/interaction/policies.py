@@ -319,13 +319,13 @@ class SingulatePolicy(Policy):
         objects (its proposals, touching neighbours, a cluster that never moved), less once
         it counts as singulated."""
         cfg = self.config
-        score = 1.0 * (h.estimated_objects - 1)
+        score = cfg.several_objects_weight * (h.estimated_objects - 1)
         if h.kind == CLUSTER:
-            score += 0.5  # never moved: part of the whole scene's first map
-        score += 0.5 * len(scene.neighbours(h.id))
+            score += cfg.unmoved_weight  # never moved: part of the whole scene's first map
+        score += cfg.neighbour_weight * len(scene.neighbours(h.id))
         mem = memory.maps.get(h.id)
         if h.kind == MAP and mem is not None and h.keyframes <= mem.keyframes_when_seen:
-            score += 0.5  # it has not moved as one body yet
+            score += cfg.unconfirmed_weight  # it has not moved as one body yet
         if memory.singulated(h, cfg):
             score -= 3.0
         return score
