@@ -219,6 +219,20 @@ class InteractionConfig(ConfigSection):
         doc="... for being an object map that has not moved as one body since it was made "
         "(it may still hold several objects) ...",
     )
+    push_whole: bool = bounded(
+        True,
+        doc="'singulate': a hypothesis of several object proposals is pushed whole too, not "
+        "only one proposal at a time (the proposals may be one object's parts, a duck's head "
+        "and body, each of which pushed alone runs into the others).",
+    )
+    fruitless_push_weight: float = bounded(
+        1.0,
+        0.0,
+        100.0,
+        doc="... less this for each push of a cluster of the static map, at that place, that "
+        "split nothing off (the next frame made no map; a keypoint-poor object that moved "
+        "less than its size is not told from the table by depth) ...",
+    )
     neighbour_weight: float = bounded(
         0.5,
         0.0,

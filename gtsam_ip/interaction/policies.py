@@ -16,7 +16,8 @@ planners accept, so a refused plan is never the end of a decision.
   proposals, clouds touching other hypotheses, a cluster of the static map that never
   moved), then the ones that still need a push to count as singulated. For each of a
   hypothesis' object proposals (the part that should move alone; its other proposals are
-  obstacles), ``directions`` evenly spaced directions, the hand behind the part at its
+  obstacles), and for the whole of one with several (they may be one object's parts),
+  ``directions`` evenly spaced directions, the hand behind the part at its
   middle or ``lateral_step_m`` to either side, ranked by the free space ahead of the moved
   part (how far it travels before it would meet another hypothesis or the support's edge,
   up to ``free_space_horizon_m``), how far from everything else it would end, whether the
@@ -119,6 +120,36 @@ class Memory:
     ineffective: list[tuple[str, np.ndarray, float]] = field(default_factory=list)
     #: The last push: (hypothesis id, its centroid then, hand start, angle).
     last_push: tuple[str, np.ndarray, np.ndarray, float] | None = None
+    #: Clusters of the static map pushed without a split: (where the cluster is now, base
+    #: frame; how many such pushes it had).
+    fruitless: list[tuple[np.ndarray, int]] = field(default_factory=list)
+
+    def fruitless_pushes(self, h: Hypothesis, cfg) -> int:
+        """The pushes of cluster ``h`` (by place: a cluster's id holds for one frame) that
+        split nothing off."""
+        if h.kind != CLUSTER or not self.fruitless:
+            return 0
+        d = [float(np.linalg.norm(c - h.centroid_base)) for c, _ in self.fruitless]
+        k = int(np.argmin(d))
+        return self.fruitless[k][1] if d[k] <= cfg.moved_m else 0
+
+    def _note_fruitless(self, scene: SceneEstimate, centroid: np.ndarray, cfg) -> None:
+        """The last push, of a cluster at ``centroid``, split nothing off: the cluster
+        nearest to it within ``reborn_radius_m`` now carries its count, plus one."""
+        clusters = [h for h in scene.hypotheses if h.kind == CLUSTER]
+        if not clusters:
+            return
+        near = min(clusters, key=lambda h: float(np.linalg.norm(h.centroid_base - centroid)))
+        if np.linalg.norm(near.centroid_base - centroid) > cfg.reborn_radius_m:
+            return
+        before = 0
+        kept = []
+        for c, n in self.fruitless:
+            if np.linalg.norm(c - centroid) <= cfg.moved_m:
+                before = max(before, n)
+            else:
+                kept.append((c, n))
+        self.fruitless = kept + [(near.centroid_base.copy(), before + 1)]
 
     def looks_unreachable(self, start_base: np.ndarray, angle: float, cfg) -> bool:
         """Whether a push from ``start_base`` at ``angle`` is like one found out of reach."""
@@ -190,6 +221,8 @@ class Memory:
             return
         k, centroid, spot, angle = self.last_push
         self.last_push = None
+        if ":" in k and not scene.new_maps:  # a cluster pushed: nothing split off
+            self._note_fruitless(scene, centroid, cfg)
         for h in scene.hypotheses:
             same = h.id == k or (h.kind == CLUSTER and ":" in k and h.map_id == k.split(":")[0])
             if same and np.linalg.norm(h.centroid_base - centroid) < cfg.moved_m:
@@ -319,12 +352,15 @@ class SingulatePolicy(Policy):
         objects (its proposals, touching neighbours, a cluster that never moved), less once
         it counts as singulated."""
         cfg = self.config
-        score = cfg.several_objects_weight * (h.estimated_objects - 1)
+        mem = memory.maps.get(h.id)
+        moved_as_one = h.kind == MAP and mem is not None and h.keyframes > mem.keyframes_when_seen
+        # A map that moved as one body: its proposals are one object's parts.
+        score = 0.0 if moved_as_one else cfg.several_objects_weight * (h.estimated_objects - 1)
         if h.kind == CLUSTER:
             score += cfg.unmoved_weight  # never moved: part of the whole scene's first map
+            score -= cfg.fruitless_push_weight * memory.fruitless_pushes(h, cfg)
         score += cfg.neighbour_weight * len(scene.neighbours(h.id))
-        mem = memory.maps.get(h.id)
-        if h.kind == MAP and mem is not None and h.keyframes <= mem.keyframes_when_seen:
+        if h.kind == MAP and mem is not None and not moved_as_one:
             score += cfg.unconfirmed_weight  # it has not moved as one body yet
         if memory.singulated(h, cfg):
             score -= 3.0
@@ -349,8 +385,16 @@ class SingulatePolicy(Policy):
         turn = cfg.rotation_rad if (mem is not None and mem.grasps_failed) else 0.0
         angles = np.arange(cfg.directions) * (2 * math.pi / cfg.directions)
         out = []
-        for k, part in enumerate(parts):
-            rest = others + [p for j, p in enumerate(parts) if j != k]
+        groups: list[tuple[int | None, np.ndarray, list[np.ndarray]]] = [
+            (k if len(parts) > 1 else None, part, [p for j, p in enumerate(parts) if j != k])
+            for k, part in enumerate(parts)
+        ]
+        if len(parts) > 1 and cfg.push_whole:
+            # The whole too: the proposals may be one object (a duck's head and body), and
+            # each pushed alone would run into the others.
+            groups.append((None, h.points_base, []))
+        for k, part, siblings in groups:
+            rest = others + siblings
             # The footprints on a grid of ``footprint_cell_m``: the geometry below needs the
             # outlines, not every point of the volumes.
             rest_xy = (
@@ -368,7 +412,7 @@ class SingulatePolicy(Policy):
                 support,
                 _boundary_weight(),
             )
-            name = "whole" if len(parts) == 1 else f"proposal {k + 1} of {len(parts)}"
+            name = "whole" if k is None else f"proposal {k + 1} of {len(parts)}"
             for a in angles:
                 d = np.array([math.cos(a), math.sin(a)])
                 side = np.array([-d[1], d[0]])
@@ -400,7 +444,7 @@ class SingulatePolicy(Policy):
                         / (cfg.free_space_horizon_m)
                     )
                     score += cfg.potential_weight * math.cos(a - alpha_p) - (0.1 if j else 0.0)
-                    if len(parts) > 1:
+                    if k is not None:
                         score += 0.5  # moves one of several: a split to come
                     # Where it ends: apart from everything else, or it is not singulated.
                     score += 0.5 * min(gap, cfg.end_gap_m) / cfg.end_gap_m
@@ -437,7 +481,7 @@ class SingulatePolicy(Policy):
                                 reason=reason + (f", turning {rot:.2f} rad" if rot else ""),
                                 score=score + (0.1 if rot else 0.0),
                                 distance_m=distance,
-                                part=None if len(parts) == 1 else k,
+                                part=k,
                                 start_base=start_base,
                             )
                         )

@@ -170,7 +170,9 @@ def _cluster_four(divide: bool):
     pipeline = dataclasses.replace(
         base, management=dataclasses.replace(base.management, divide_shared_segments=divide)
     )
-    config = InteractionConfig(max_pushes=4)
+    # The push sequence the docstring below describes: one proposal at a time (pushed
+    # whole, the cluster's first pushes go elsewhere).
+    config = InteractionConfig(max_pushes=4, push_whole=False)
     with TabletopEnv(load_scene(SCENES_DIR / "cluster_four.yaml"), seed=0) as env:
         runner = EpisodeRunner(
             env, make_policy("singulate", config), pipeline_config=pipeline, config=config

@@ -171,3 +171,24 @@ def test_a_pushed_objects_new_map_goes_on_counting_its_pushes_without_a_keyframe
     memory.see(scene(0, poor), CFG)
     after_push(memory, poor, 1, a_map("m3", [0.68, 0.0, 0.8]), lost=False)  # a split
     assert memory.maps["m3"].pushes_since_keyframe == 0
+
+
+def test_a_cluster_pushed_without_a_split_counts_its_fruitless_pushes_where_it_went():
+    memory = Memory()
+    first = cluster(3, [0.7, 0.0, 0.8])
+    memory.see(scene(0, first), CFG)
+    memory.pushed(first, np.array([0.6, 0.0, 0.8]), 0.0)
+    moved = cluster(5, [0.75, 0.0, 0.8])  # the same object, 5 cm on, a new segment id
+    memory.see(scene(1, moved), CFG)
+    assert memory.fruitless_pushes(moved, CFG) == 1
+    assert memory.fruitless_pushes(cluster(6, [0.7, 0.3, 0.8]), CFG) == 0  # elsewhere
+    memory.pushed(moved, np.array([0.65, 0.0, 0.8]), 0.0)
+    again = cluster(2, [0.8, 0.0, 0.8])
+    memory.see(scene(2, again), CFG)
+    assert memory.fruitless_pushes(again, CFG) == 2
+    # A push that splits a map off is not fruitless.
+    memory.pushed(again, np.array([0.7, 0.0, 0.8]), 0.0)
+    split = a_map("m4", [0.85, 0.0, 0.8])
+    rest = cluster(4, [0.6, 0.2, 0.8])
+    memory.see(dataclasses.replace(scene(3, split, rest), new_maps=frozenset({"m4"})), CFG)
+    assert memory.fruitless_pushes(rest, CFG) == 0

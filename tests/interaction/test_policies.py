@@ -1,0 +1,72 @@
+"""The singulate policy's order on constructed scene estimates: a cluster of the static map
+(never moved) comes before a fresh map pushed again for its keyframes; a hypothesis of
+several proposals is pushed whole too (the proposals may be one object's parts); a map that
+moved as one body has no several-objects urgency left."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from gtsam_ip.interaction.config import InteractionConfig
+from gtsam_ip.interaction.perception import CLUSTER, MAP, Hypothesis, SceneEstimate
+from gtsam_ip.interaction.policies import MapMemory, Memory, make_policy
+from gtsam_ip.robot.push import SupportRect
+
+TABLE_Z = 0.75
+
+
+def support() -> SupportRect:
+    T_base_top = np.eye(4)  # noqa: N806
+    T_base_top[:3, 3] = [0.85, 0.0, TABLE_Z]
+    return SupportRect(T_base_top, (0.6, 1.0))
+
+
+def block(centre_xy, size=(0.06, 0.06, 0.1), seed=0) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    lo = np.array([centre_xy[0] - size[0] / 2, centre_xy[1] - size[1] / 2, TABLE_Z])
+    return lo + rng.uniform(0.0, 1.0, (400, 3)) * np.asarray(size)
+
+
+def estimate(*hypotheses: Hypothesis) -> SceneEstimate:
+    return SceneEstimate(0, np.eye(4), support(), list(hypotheses), static_map="m0")
+
+
+def test_a_cluster_that_never_moved_comes_before_a_fresh_map():
+    fresh = Hypothesis("m2", "m2", MAP, block((0.8, 0.25)), (1,), keyframes=2)
+    unmoved = Hypothesis("m0:s3", "m0", CLUSTER, block((0.8, -0.25), seed=1), (3,))
+    memory = Memory(maps={"m2": MapMemory(1, 2, keyframes_seen=2)})
+    d = make_policy("singulate").decide(estimate(fresh, unmoved), memory, np.random.default_rng(0))
+    assert d.pushes[0].hypothesis == "m0:s3"
+    # With the fresh map's weight for the cluster (the order before), the map came first.
+    even = make_policy("singulate", InteractionConfig(unmoved_weight=0.5))
+    d = even.decide(estimate(fresh, unmoved), memory, np.random.default_rng(0))
+    assert d.pushes[0].hypothesis == "m2"
+
+
+def test_several_proposals_are_pushed_whole_too_and_first_when_each_alone_is_blocked():
+    # Four proposals packed together (a duck's head and body seen as steps in height):
+    # each pushed alone runs into the others; the whole has free space.
+    parts = tuple(
+        block((0.8 + dx, dy), (0.04, 0.04, 0.04 + 0.03 * k), seed=k)
+        for k, (dx, dy) in enumerate([(0.0, 0.0), (0.04, 0.0), (0.0, 0.04), (0.04, 0.04)])
+    )
+    duck = Hypothesis("m0:s3", "m0", CLUSTER, np.vstack(parts), (3,), parts=parts)
+    d = make_policy("singulate").decide(estimate(duck), Memory(), np.random.default_rng(0))
+    own = [p for p in d.pushes if p.start_base is not None]
+    assert {p.part for p in own} == {None, 0, 1, 2, 3}
+    assert own[0].part is None and "whole" in own[0].reason
+
+
+def test_a_map_that_moved_as_one_body_has_no_several_objects_urgency():
+    policy = make_policy("singulate")
+    parts = (block((0.8, 0.0), seed=1), block((0.8, 0.06), seed=2))
+    # Two keyframes: not singulated yet (grasp_min_keyframes 3).
+    duck = Hypothesis("m2", "m2", MAP, np.vstack(parts), (1,), keyframes=2, parts=parts)
+    moved = Memory(maps={"m2": MapMemory(1, 1, keyframes_seen=2)})  # a keyframe since
+    fresh = Memory(maps={"m2": MapMemory(1, 2, keyframes_seen=2)})
+    s = estimate(duck)
+    cfg = policy.config
+    assert policy._several_objects(duck, s, moved) == 0.0
+    assert policy._several_objects(duck, s, fresh) == (
+        cfg.several_objects_weight + cfg.unconfirmed_weight
+    )
