@@ -342,12 +342,12 @@ class Pipeline:
         camera_still = self._camera_still(regs, rescued)
         # (map, segment) -> the segment's registration alone to the map on its unexplained
         # matches, as the division by motion made it: the split plan's own, not made again.
-        alone: dict[tuple[str, int], RegistrationResult] = {}
+        alone_regs: dict[tuple[str, int], RegistrationResult] = {}
         classes = self._classify(meas, regs, evidence)
         if cfg.management.divide_shared_segments:
             self._divide_shared(meas, regs, rescued, classes, evidence)
         if cfg.management.divide_moved_segments:
-            self._divide_moved(meas, regs, classes, evidence, dense_frame, camera_still, alone)
+            self._divide_moved(meas, regs, classes, evidence, dense_frame, camera_still, alone_regs)
         if evidence:
             self._contested_evidence(classes, evidence)
             for given_up in resolve_by_coverage(list(classes.values()), evidence, cfg.management):
@@ -383,11 +383,11 @@ class Pipeline:
                     # keyframe or a split.
                     track.T_map_cam_last = rescued[k]
                     track.map.record_frame(meas.frame_index, meas.timestamp_ns, rescued[k])
-                    alone = "kinematics" if k in self.kinematics_only else "dense"
+                    by = "kinematics" if k in self.kinematics_only else "dense"
                     report.maps[k] = MapFrameReport(
-                        True, f"{alone} only ({r.reason})", 0, classes=classes[k].to_dict()
+                        True, f"{by} only ({r.reason})", 0, classes=classes[k].to_dict()
                     )
-                    self._event(meas, f"tracking_{alone}_only", map=k, reason=r.reason)
+                    self._event(meas, f"tracking_{by}_only", map=k, reason=r.reason)
                     continue
                 self._event(meas, "tracking_lost", map=k, reason=r.reason)
                 continue
@@ -421,7 +421,7 @@ class Pipeline:
                     T_map_still=track.dense_ref.T_map_cam
                     if track.map.static and track.dense_ref is not None
                     else None,
-                    alone={s: a for (j, s), a in alone.items() if j == k},
+                    alone={s: a for (j, s), a in alone_regs.items() if j == k},
                 )
                 if plan.deferred:
                     self._event(meas, "split_deferred", map=k, segments=plan.deferred)
