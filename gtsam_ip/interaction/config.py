@@ -131,6 +131,14 @@ class InteractionConfig(ConfigSection):
         doc="Grasp candidates whose approach is more than this from the line out of the "
         "arm's first joint through the grasp are dropped (the arm cannot come from there).",
     )
+    grasp_min_score: float = bounded(
+        0.4,
+        0.0,
+        1.0,
+        doc="Grasp candidates scoring below this are not tried (the map is pushed on "
+        "instead, to show another side). Measured over 935 attempted grasps of the "
+        "closed-loop benchmarks: 26 % of those below 0.4 held their object, 74-97 % above.",
+    )
     grasp_candidates_planned: int = bounded(
         20, 1, 1000, doc="Grasp candidates tried with IK, in rank order, per grasp attempt."
     )

@@ -605,7 +605,8 @@ class EpisodeRunner:
     def _grasp(self, scene: SceneEstimate, map_id: str, reason: str, clock: _Clock):
         cfg = self.config
         h = scene.by_id(map_id)
-        candidates = self.propose_grasps(scene, h)
+        proposed = self.propose_grasps(scene, h)
+        candidates = [c for c in proposed if c.score >= cfg.grasp_min_score]
         clock.mark("grasp proposals")
         # Every hypothesis' volume, the target's too: the arm's way to the pre-grasp pose must
         # not knock the target away; only the hand on its way in may touch it (target_name).
@@ -658,6 +659,8 @@ class EpisodeRunner:
         if plan is None:
             inter.reason = (
                 "no grasp candidate on the model"
+                if not proposed
+                else f"no grasp candidate scoring at least {cfg.grasp_min_score:g}"
                 if not candidates
                 else f"no reachable candidate of {len(candidates)}"
             )

@@ -57,6 +57,25 @@ def test_a_lone_box_is_grasped_from_its_model(tmp_path):
         assert not (after.frame.ground_truth.instance_mask == 0).any()
 
 
+def test_no_grasp_is_tried_below_the_minimum_score():
+    config = InteractionConfig(grasp_min_score=1.0)  # no proposal scores a perfect 1
+    with TabletopEnv(lone_box_scene(), seed=0) as env:
+        runner = EpisodeRunner(env, make_policy("singulate", config), config=config)
+        obs = env.reset()
+        runner._perceive(obs)
+        scene = estimate_scene(runner.pipeline, obs.T_base_cam, runner.config)
+        h = scene.hypotheses[0]
+        assert runner.propose_grasps(scene, h)  # there are candidates, all below it
+        runner.memory.maps[h.id] = MapMemory(0, 0)
+        from gtsam_ip.interaction.episode import _Clock
+
+        before = env.world.object_pose("tea_box")
+        assert runner._grasp(scene, h.id, "test", _Clock()) is None
+        inter = runner.interactions[-1]
+        assert inter.outcome == "refused" and "scoring at least 1" in inter.reason
+        np.testing.assert_array_equal(env.world.object_pose("tea_box"), before)  # untouched
+
+
 def _episode(scene, seed, **cfg):
     config = InteractionConfig(**cfg)
     with TabletopEnv(scene, seed=seed) as env:
