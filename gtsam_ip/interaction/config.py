@@ -122,7 +122,11 @@ class InteractionConfig(ConfigSection):
         "False: the paper's rule alone.",
     )
     max_grasp_attempts: int = bounded(
-        2, 1, 100, doc="Failed grasps of one map before it is left alone."
+        2,
+        1,
+        100,
+        doc="Failed (or refused) grasps of one map before it is left alone: no more grasps, "
+        "and 'singulate' pushes it only when nothing else is left.",
     )
     grasp_max_approach_rad: float = bounded(
         1.4,
@@ -232,6 +236,15 @@ class InteractionConfig(ConfigSection):
         doc="'singulate': a hypothesis of several object proposals is pushed whole too, not "
         "only one proposal at a time (the proposals may be one object's parts, a duck's head "
         "and body, each of which pushed alone runs into the others).",
+    )
+    whole_push_penalty: float = bounded(
+        2.0,
+        0.0,
+        100.0,
+        doc="'singulate': ... such a whole push ranks this much below the same push of one "
+        "proposal (it moves them together and singulates nothing unless they are one "
+        "object): in a tight cluster the proposals pushed alone come first, and a duck's "
+        "blocked ones (into each other) come last.",
     )
     fruitless_push_weight: float = bounded(
         1.0,

@@ -364,6 +364,8 @@ class SingulatePolicy(Policy):
             score += cfg.unconfirmed_weight  # it has not moved as one body yet
         if memory.singulated(h, cfg):
             score -= 3.0
+        elif mem is not None and mem.grasps_failed >= cfg.max_grasp_attempts:
+            score -= 3.0  # left alone: its grasps failed (or none could be planned)
         return score
 
     def _candidates(self, h: Hypothesis, scene: SceneEstimate, memory: Memory, priority: float):
@@ -446,6 +448,8 @@ class SingulatePolicy(Policy):
                     score += cfg.potential_weight * math.cos(a - alpha_p) - (0.1 if j else 0.0)
                     if k is not None:
                         score += 0.5  # moves one of several: a split to come
+                    elif len(parts) > 1:
+                        score -= cfg.whole_push_penalty  # moves them all together
                     # Where it ends: apart from everything else, or it is not singulated.
                     score += 0.5 * min(gap, cfg.end_gap_m) / cfg.end_gap_m
                     if not start_free:

@@ -21,7 +21,11 @@ registration failed (an object with few keypoints) is rescued too (``dense_rescu
 rest where the camera's motion since its latest frame puts it, else from the
 constant-velocity guess or, for a map whose reference has no step yet, from rest; the frame
 loop keeps such a rescue only when the map's evidence then agrees (objects, unlike the
-camera, jump when pushed).
+camera, jump when pushed). With ``management.depth_relocalise`` a pushed object, neither at
+rest nor followed by its dense step, is looked for by depth once every lost object map had
+those tries: ICP of its latest frame's points onto a segment near where it stood that no
+other map took (:mod:`gtsam_ip.registration.depth_relocalise`), kept when its evidence
+agrees there.
 
 The per-map state (reference, dense links for the final replay, the sparse pose's fusion
 weight) lives in the map set's :class:`~gtsam_ip.management.mapset.MapTrack`; a frame whose

@@ -1,7 +1,8 @@
 """The singulate policy's order on constructed scene estimates: a cluster of the static map
 (never moved) comes before a fresh map pushed again for its keyframes; a hypothesis of
-several proposals is pushed whole too (the proposals may be one object's parts); a map that
-moved as one body has no several-objects urgency left."""
+several proposals is pushed whole too (the proposals may be one object's parts), first only
+when each proposal pushed alone is blocked by the others; a map that moved as one body has
+no several-objects urgency left; a map whose grasps are used up comes last."""
 
 from __future__ import annotations
 
@@ -43,18 +44,22 @@ def test_a_cluster_that_never_moved_comes_before_a_fresh_map():
     assert d.pushes[0].hypothesis == "m2"
 
 
-def test_several_proposals_are_pushed_whole_too_and_first_when_each_alone_is_blocked():
-    # Four proposals packed together (a duck's head and body seen as steps in height):
-    # each pushed alone runs into the others; the whole has free space.
-    parts = tuple(
-        block((0.8 + dx, dy), (0.04, 0.04, 0.04 + 0.03 * k), seed=k)
-        for k, (dx, dy) in enumerate([(0.0, 0.0), (0.04, 0.0), (0.0, 0.04), (0.04, 0.04)])
-    )
-    duck = Hypothesis("m0:s3", "m0", CLUSTER, np.vstack(parts), (3,), parts=parts)
+def test_several_proposals_are_pushed_whole_too_and_first_only_when_each_alone_is_blocked():
+    # A duck: its head a proposal of its own (a step in height) over its body; each pushed
+    # alone runs into the other in every direction, the whole has free space.
+    body = block((0.8, 0.0), (0.08, 0.08, 0.05), seed=1)
+    head = block((0.8, 0.0), (0.03, 0.03, 0.09), seed=2)
+    duck = Hypothesis("m0:s3", "m0", CLUSTER, np.vstack([body, head]), (3,), parts=(body, head))
     d = make_policy("singulate").decide(estimate(duck), Memory(), np.random.default_rng(0))
     own = [p for p in d.pushes if p.start_base is not None]
-    assert {p.part for p in own} == {None, 0, 1, 2, 3}
+    assert {p.part for p in own} == {None, 0, 1}
     assert own[0].part is None and "whole" in own[0].reason
+    # Two boxes side by side: one pushed alone, away from the other, comes first.
+    a, b = block((0.8, -0.035), seed=3), block((0.8, 0.035), seed=4)
+    pair = Hypothesis("m0:s4", "m0", CLUSTER, np.vstack([a, b]), (4,), parts=(a, b))
+    d = make_policy("singulate").decide(estimate(pair), Memory(), np.random.default_rng(0))
+    own = [p for p in d.pushes if p.start_base is not None]
+    assert None in {p.part for p in own} and own[0].part is not None
 
 
 def test_a_map_that_moved_as_one_body_has_no_several_objects_urgency():
@@ -70,3 +75,19 @@ def test_a_map_that_moved_as_one_body_has_no_several_objects_urgency():
     assert policy._several_objects(duck, s, fresh) == (
         cfg.several_objects_weight + cfg.unconfirmed_weight
     )
+
+
+def test_a_map_whose_grasps_are_used_up_is_pushed_last():
+    policy = make_policy("singulate")
+    done = Hypothesis("m2", "m2", MAP, block((0.8, 0.25)), (1,), keyframes=2)
+    other = Hypothesis("m3", "m3", MAP, block((0.8, -0.25), seed=1), (2,), keyframes=2)
+    memory = Memory(
+        maps={
+            "m2": MapMemory(1, 1, keyframes_seen=2, grasps_failed=2),
+            "m3": MapMemory(1, 1, keyframes_seen=2),
+        }
+    )
+    s = estimate(done, other)
+    assert policy._several_objects(done, s, memory) == policy._several_objects(other, s, memory) - 3
+    d = policy.decide(s, memory, np.random.default_rng(0))
+    assert d.pushes[0].hypothesis == "m3"
