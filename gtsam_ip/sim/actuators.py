@@ -510,10 +510,9 @@ class FetchArm(Actuator):
         """After :meth:`execute_grasp`: lower the hand back along the lift (putting down
         what it still holds), open the fingers, back out along the reach and return along
         the plan's approach, reversed, to where it started (the rest pose); return the
-        simulated time. The way back is the plan's own,
-        checked against the scene when it was planned: a joint-space line from the
-        pre-grasp pose to the tuck sweeps through the objects beside the grasped one and
-        throws them off the table."""
+        simulated time. The way back is the plan's own, checked against the scene when it
+        was planned: a joint-space line from the pre-grasp pose to the tuck sweeps through
+        the objects beside the grasped one and throws them off the table."""
         from gtsam_ip.robot.trajectory import reversed_trajectory
 
         w = self.world
