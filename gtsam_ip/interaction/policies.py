@@ -98,6 +98,11 @@ class MapMemory:
     pushes_since_keyframe: int = 0
     keyframes_seen: int = 0
 
+    def grasps_used_up(self, cfg: InteractionConfig) -> bool:
+        """Whether the map failed (or found nothing to plan) ``max_grasp_attempts`` times:
+        it is left alone."""
+        return self.grasps_failed >= cfg.max_grasp_attempts
+
     def grasp_failed(self, keyframes: int) -> None:
         """A grasp of the map, then of ``keyframes`` keyframes, failed or found nothing
         to plan."""
@@ -137,10 +142,8 @@ class Memory:
         """The last push, of a cluster at ``centroid``, split nothing off: the cluster
         nearest to it within ``reborn_radius_m`` now carries its count, plus one."""
         clusters = [h for h in scene.hypotheses if h.kind == CLUSTER]
-        if not clusters:
-            return
-        near = min(clusters, key=lambda h: float(np.linalg.norm(h.centroid_base - centroid)))
-        if np.linalg.norm(near.centroid_base - centroid) > cfg.reborn_radius_m:
+        near = _nearest(clusters, centroid, cfg.reborn_radius_m)
+        if near is None:
             return
         before = 0
         kept = []
@@ -192,12 +195,8 @@ class Memory:
             for h in scene.hypotheses
             if h.kind == MAP and h.id in scene.new_maps and h.id not in self.maps
         ]
-        if not new:
-            return None
-        near = min(new, key=lambda h: float(np.linalg.norm(h.centroid_base - centroid)))
-        if np.linalg.norm(near.centroid_base - centroid) > cfg.reborn_radius_m:
-            return None
-        return near.id
+        near = _nearest(new, centroid, cfg.reborn_radius_m)
+        return None if near is None else near.id
 
     def see(self, scene: SceneEstimate, cfg: InteractionConfig) -> None:
         """Take in a new scene estimate: maps seen for the first time, and whether the last
@@ -258,7 +257,7 @@ class Memory:
         mem = self.maps.get(h.id)
         if cfg.grasp_after_every_push:
             return mem is not None and mem.grasp_due
-        if mem is None or mem.grasps_failed >= cfg.max_grasp_attempts:
+        if mem is None or mem.grasps_used_up(cfg):
             return False
         if cfg.grasp_stalled_pushes and mem.pushes_since_keyframe >= cfg.grasp_stalled_pushes:
             return True  # pushed and still one map, its views adding no keyframe
@@ -364,7 +363,7 @@ class SingulatePolicy(Policy):
             score += cfg.unconfirmed_weight  # it has not moved as one body yet
         if memory.singulated(h, cfg):
             score -= 3.0
-        elif mem is not None and mem.grasps_failed >= cfg.max_grasp_attempts:
+        elif mem is not None and mem.grasps_used_up(cfg):
             score -= 3.0  # left alone: its grasps failed (or none could be planned)
         return score
 
@@ -490,6 +489,14 @@ class SingulatePolicy(Policy):
                             )
                         )
         return out
+
+
+def _nearest(hypotheses: list[Hypothesis], point: np.ndarray, radius: float) -> Hypothesis | None:
+    """The hypothesis whose centroid is nearest ``point`` (base frame), if within ``radius``."""
+    if not hypotheses:
+        return None
+    near = min(hypotheses, key=lambda h: float(np.linalg.norm(h.centroid_base - point)))
+    return near if np.linalg.norm(near.centroid_base - point) <= radius else None
 
 
 def _alike(spot: np.ndarray, a: float, start: np.ndarray, angle: float, cfg) -> bool:

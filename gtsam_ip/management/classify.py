@@ -120,22 +120,15 @@ def classify_frame(
     for s in meas.segments:
         if use_evidence and evidence.changed(s.id, config):
             out.changed.add(s.id)
-        if s.ignored:
-            if use_evidence and s.id not in out.changed and evidence.agrees(s.id, config):
-                out.registered.add(s.id)
-                out.dense.add(s.id)
-            continue
-        if (
-            not registration.success
-            and use_evidence
-            and s.id not in out.changed
-            and evidence.agrees(s.id, config)
-        ):
-            # A map tracked on this frame by the dense step or the kinematics alone (its
-            # evidence is at that pose): a segment where it saw it is still its own, not a
-            # novel one for another map to take.
+        # By depth: a keypoint-poor segment, or any segment of a map tracked on this frame
+        # by the dense step or the kinematics alone (its evidence is at that pose), where
+        # the map saw it is the map's, not a novel one for another map to take.
+        by_depth = s.ignored or not registration.success
+        if by_depth and use_evidence and s.id not in out.changed and evidence.agrees(s.id, config):
             out.registered.add(s.id)
             out.dense.add(s.id)
+            continue
+        if s.ignored:
             continue
         counts = registration.per_segment.get(s.id)
         if counts is None:

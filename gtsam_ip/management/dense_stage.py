@@ -92,7 +92,6 @@ class DenseStage:
         #: The frame's object maps found by depth (``depth_relocalise``): map -> (segment,
         #: ICP fitness, depth agreement); reset by :meth:`refine`.
         self.relocalised: dict[str, tuple[int, float, float]] = {}
-        self._claimed: set[int] = set()  # the last object rescue's segments (refine)
 
     def image(self, frame: RGBDFrame) -> DenseImage:
         """The frame prepared for dense alignment."""
@@ -233,16 +232,26 @@ class DenseStage:
         claimed: set[int] = set()
         pending = []
         for k in objects_lost if cfg.dense_rescue else []:
-            start = self._rescue_object(meas, img, maps[k], regs, rescued, guessed.get(k), maps)
+            start, agreeing = self._rescue_object(
+                meas, img, maps[k], regs, rescued, guessed.get(k), maps
+            )
+            claimed |= agreeing
             if start is not None:
                 pending.append((k, start))
-            elif k in rescued:
-                claimed |= self._claimed
+        if pending:
+            # The segments a registered map holds by its keypoints (the lost ones have none).
+            claimed |= {
+                s
+                for fr in regs.values()
+                if fr.result.success
+                for s, c in fr.result.per_segment.items()
+                if c.num_inliers >= self.management.min_registered_inliers
+            }
         for k, start in pending:
-            T_cur_ref = self._relocalise_by_depth(meas, img, maps[k], start, regs, claimed)  # noqa: N806
+            T_cur_ref, agreeing = self._relocalise_by_depth(meas, img, maps[k], start, claimed)  # noqa: N806
             if T_cur_ref is not None:
                 self._rescue(meas, maps[k], T_cur_ref, rescued)
-                claimed |= self._claimed
+                claimed |= agreeing
         return img, rescued
 
     def pose_replaced(
@@ -268,14 +277,16 @@ class DenseStage:
         track.dense_links[meas.frame_index] = (ref.frame_index, T_ref_cur, np.inf)
         track.sparse_weight = 0.0
 
-    def _rescue_object(self, meas, img, track, regs, rescued, guess, maps) -> np.ndarray | None:
+    def _rescue_object(
+        self, meas, img, track, regs, rescued, guess, maps
+    ) -> tuple[np.ndarray | None, set[int]]:
         """An object map the sparse registration lost (few keypoints): if it is where the
         camera's motion since its latest frame puts it (objects rest between pushes: the
         static map's motion, else the constant-velocity guess, else none), that pose;
         else its dense step from there, when its evidence then agrees (with
         ``depth_relocalise`` on). Returns the pose at rest (``T_cur_ref``) when neither
         holds and the object may be looked for by depth (:meth:`_relocalise_by_depth`),
-        else None; ``_claimed`` holds the segments a rescue's evidence agrees with."""
+        else None; and the segments a rescue's evidence agrees with."""
         ref = track.dense_ref
         start = self._at_rest(meas, track, regs, rescued, maps)
         if start is None:
@@ -286,8 +297,7 @@ class DenseStage:
         fit = evidence_lib.compare(meas, img, ref.image, start, m, self.depth_sigma)
         if fit.valid and fit.agreement >= m.dense_registered_fraction:
             self._rescue(meas, track, start, rescued)
-            self._claimed = _agreeing(fit, m)
-            return None
+            return None, _agreeing(fit, m)
         T_cur_ref = dense_align(  # noqa: N806
             ref.image, img, start, self.for_step(start), self.depth_sigma, small=True
         )
@@ -297,28 +307,22 @@ class DenseStage:
                 T_cur_ref = None  # noqa: N806 - the step from rest missed: the object moved
         if T_cur_ref is not None:
             self._rescue(meas, track, T_cur_ref, rescued)
-            self._claimed = _agreeing(fit, m) if m.depth_relocalise else set()
-            return None
-        return start if m.depth_relocalise else None
+            return None, _agreeing(fit, m) if m.depth_relocalise else set()
+        return (start if m.depth_relocalise else None), set()
 
-    def _relocalise_by_depth(self, meas, img, track, start, regs, claimed) -> np.ndarray | None:
+    def _relocalise_by_depth(
+        self, meas, img, track, start, taken
+    ) -> tuple[np.ndarray | None, set[int]]:
         """``T_cur_ref`` of a pushed object map found by depth alone
         (:mod:`gtsam_ip.registration.depth_relocalise`) from ``start`` (the object at rest):
-        the best candidate whose evidence agrees (``depth_relocalise_agreement``); None
-        when none does. Segments another map registers by keypoints, or a rescued map's
-        evidence agrees with (``claimed``), are not tried; ``_claimed`` holds the segments
-        the pose found agrees with."""
+        the best candidate whose evidence agrees (``depth_relocalise_agreement``), and the
+        segments it agrees with there; None when none does. The segments in ``taken``
+        (another map registers them by keypoints, or a rescued map's evidence agrees with
+        them) are not tried."""
         m = self.management
         ref = track.dense_ref
         p_ref = evidence_lib.sampled_points(ref.image, m)
         p_rest = p_ref @ start[:3, :3].T + start[:3, 3]
-        taken = set(claimed) | {
-            s
-            for k, fr in regs.items()
-            if k != track.id and fr.result.success
-            for s, c in fr.result.per_segment.items()
-            if c.num_inliers >= m.min_registered_inliers
-        }
         clouds = [
             (s.id, meas.segment_clouds[s.id][0])
             for s in meas.segments
@@ -341,9 +345,8 @@ class DenseStage:
             fit = evidence_lib.compare(meas, img, ref.image, T_cur_ref, m, self.depth_sigma)
             if fit.valid and fit.agreement >= m.depth_relocalise_agreement:
                 self.relocalised[track.id] = (c.segment, c.fitness, fit.agreement)
-                self._claimed = _agreeing(fit, m) | {c.segment}
-                return T_cur_ref
-        return None
+                return T_cur_ref, _agreeing(fit, m) | {c.segment}
+        return None, set()
 
     @staticmethod
     def _at_rest(meas, track, regs, rescued, maps) -> np.ndarray | None:
