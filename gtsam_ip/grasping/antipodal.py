@@ -116,7 +116,15 @@ class GraspConfig(ConfigSection):
         0.003, 0.0, 0.05, doc="Clearance of the fingers and palm from every cloud (m)."
     )
     min_closing_points: int = bounded(
-        10, 1, 100000, doc="Points of the cloud the closing region must hold."
+        150,
+        1,
+        100000,
+        doc="Points of the cloud (at voxel_m spacing) the closing region must hold: 150 "
+        "points at 4 mm are about 24 cm2 of seen surface between the fingers. Fewer, and "
+        "the fingers close on a corner or a sliver of one view that does not hold the "
+        "object: over 334 executed grasps in the closed-loop benchmark (20 scenes, two "
+        "policies), 1 of the 13 with fewer than 150 points lifted its object, against "
+        "86-97 % above. GPD counts such points too; its threshold is for its own density.",
     )
     min_bite_m: float = bounded(
         0.01, 0.0, 0.2, doc="How deep the cloud must reach into the closing region (m)."

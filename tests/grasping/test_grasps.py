@@ -241,3 +241,15 @@ def test_accept_is_applied_before_the_cut_to_max_candidates(gripper):
 
     sides = AntipodalGrasps(cfg).propose(cloud, table(), gripper, accept=side)
     assert len(sides) == 3 and all(side(c) for c in sides)
+
+
+def test_candidates_closing_on_too_little_of_the_model_are_dropped(gripper):
+    # A 4 x 4 x 5 cm box: a few hand poses close on little of it (under 150 points at 4 mm
+    # spacing, an edge or a corner between the fingers); the closed loop's grasps with so
+    # few points almost never held their object. They go; the others stay.
+    cloud = box_cloud((0.8, 0.0), (0.04, 0.04, 0.05))
+    loose = AntipodalGrasps(GraspConfig(min_closing_points=10)).propose(cloud, table(), gripper)
+    kept = AntipodalGrasps().propose(cloud, table(), gripper)
+    threshold = GraspConfig().min_closing_points
+    assert any(c.points < threshold for c in loose)
+    assert kept and all(c.points >= threshold for c in kept)
