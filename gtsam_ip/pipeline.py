@@ -350,7 +350,15 @@ class Pipeline:
             self._divide_moved(meas, regs, classes, evidence, dense_frame, camera_still, alone_regs)
         if evidence:
             self._contested_evidence(classes, evidence)
-            for given_up in resolve_by_coverage(list(classes.values()), evidence, cfg.management):
+            seniority = {
+                t.id: (-len(t.map.keyframes), t.created_frame, t.id)
+                for t in self.maps.active()
+                if not t.map.static
+            }
+            contested = resolve_by_coverage(
+                list(classes.values()), evidence, cfg.management, seniority
+            )
+            for given_up in contested:
                 self._event(meas, "contamination_resolved", **given_up)
         for k, c in classes.items():
             self.maps[k].depth_tracked = bool(c.dense) or k in rescued

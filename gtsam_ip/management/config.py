@@ -284,6 +284,15 @@ class ManagementConfig(ConfigSection):
         "a map that saw at most this ratio of that gives it up (identical objects' shared "
         "descriptors, an object's landmarks left in the static map).",
     )
+    duplicate_claims_to_senior: bool = bounded(
+        True,
+        doc="A segment two object maps claim where both saw its surface where it is now "
+        "(depth agreeing on at least dense_min_coverage of it: two maps of one object, as "
+        "when a map lost its object for a frame and the object started a map of its own) "
+        "goes to the one with more keyframes, then the older; the other gives it up. False: "
+        "the contamination guard holds both back on every frame, and neither keyframes, "
+        "splits or is grasped again.",
+    )
     divide_shared_segments: bool = bounded(
         True,
         doc="A cluster segment that several maps register (touching objects the depth "

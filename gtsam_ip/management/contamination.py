@@ -70,7 +70,10 @@ def maps_at_risk(contamination: list[Contamination]) -> set[str]:
 
 
 def resolve_by_coverage(
-    classes: list[SegmentClasses], evidence: Mapping[str, MapEvidence], config: ManagementConfig
+    classes: list[SegmentClasses],
+    evidence: Mapping[str, MapEvidence],
+    config: ManagementConfig,
+    seniority: Mapping[str, tuple] | None = None,
 ) -> list[dict]:
     """Segments two maps claim (registered to or matched with both: by keypoints, or, a
     keypoint-poor segment, registered by depth) that the depth says belong to one. Against
@@ -83,7 +86,14 @@ def resolve_by_coverage(
     a segment up holds it as unmatched, except a keypoint-poor one (registered by depth
     alone), which stays in no class, as Algorithm 1 has it. ``classes`` are changed in
     place; what was given up, with the coverages, is returned (``contamination_resolved``
-    events)."""
+    events).
+
+    Object maps that both saw the segment's surface where it is now (agreeing on at least
+    ``dense_min_coverage`` of it) are two maps of one object (a map lost for a frame while
+    its object started another); with ``config.duplicate_claims_to_senior`` and
+    ``seniority`` (per object map, smaller first: e.g. fewer keyframes last, then younger),
+    the first keeps the segment and the others give it up. Static maps are never in
+    ``seniority`` and never take part."""
     by_map = {c.map_id: c for c in classes}
     claims: dict[int, list[str]] = {}
     for c in classes:
@@ -110,6 +120,14 @@ def resolve_by_coverage(
             given_up |= {
                 k for k, v in left.items() if v <= config.contamination_coverage_ratio * best
             }
+        twins = [
+            k
+            for k, v in seen.items()
+            if k not in given_up and v[1] >= config.dense_min_coverage and k in (seniority or {})
+        ]
+        if config.duplicate_claims_to_senior and len(twins) > 1:
+            twins.sort(key=lambda k: seniority[k])
+            given_up |= set(twins[1:])
         if not given_up:
             continue
         for k in given_up:

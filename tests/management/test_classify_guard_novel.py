@@ -162,3 +162,43 @@ def test_a_contested_segment_goes_to_the_map_that_saw_it_and_an_ignored_one_to_n
     assert static.of(1) == UNMATCHED  # a keypoint segment given up: unmatched
     assert static.of(2) is None and static.unmatched == {1}  # an ignored one: no class
     assert find_contamination([static, obj]) == []
+
+
+def test_two_object_maps_of_one_object_leave_its_segment_to_the_senior():
+    # m4 and m5 both hold segment 2 by keypoints and both saw its surface where it is now
+    # (m4 lost its object for a frame, and the object started m5): two maps of one object.
+    # The guard alone would hold both back on every frame; the senior (more keyframes)
+    # keeps the segment, the other holds it as unmatched. The static map never takes part.
+    def claims():
+        return [
+            SegmentClasses("m3", registered={0}, matched={2}),
+            SegmentClasses("m4", registered={2}),
+            SegmentClasses("m5", registered={2}),
+        ]
+
+    seen = SegmentEvidence(100, 88, 0, 0)
+    evidence = {
+        "m3": MapEvidence("m3", 0, 0.9, 1000, {2: SegmentEvidence(100, 12, 80, 0)}),
+        "m4": MapEvidence("m4", 0, 0.9, 1000, {2: seen}),
+        "m5": MapEvidence("m5", 0, 0.9, 1000, {2: SegmentEvidence(100, 87, 0, 0)}),
+    }
+    seniority = {"m4": (-2, 2, "m4"), "m5": (-1, 5, "m5")}
+    static, m4, m5 = claims()
+    given_up = resolve_by_coverage([static, m4, m5], evidence, CFG, seniority)
+    assert [(g["segment"], g["kept_by"], g["given_up_by"]) for g in given_up] == [
+        (2, ["m4"], ["m3", "m5"])
+    ]
+    assert m4.registered == {2} and m5.unmatched == {2} and m5.registered == set()
+    assert find_contamination([static, m4, m5]) == []
+    # Without the seniority (or with the rule off) both keep it, and the guard holds both.
+    for kwargs in ({}, {"config": ManagementConfig(duplicate_claims_to_senior=False)}):
+        static, m4, m5 = claims()
+        cfg = kwargs.get("config", CFG)
+        resolve_by_coverage([static, m4, m5], evidence, cfg, None if not kwargs else seniority)
+        assert maps_at_risk(find_contamination([static, m4, m5])) == {"m4", "m5"}
+    # One that did not see the surface where it is now is no duplicate: nothing is decided
+    # by seniority (the coverage rule alone, which keeps both here).
+    static, m4, m5 = claims()
+    apart = dict(evidence, m5=MapEvidence("m5", 0, 0.9, 1000, {2: SegmentEvidence(100, 48, 0, 0)}))
+    resolve_by_coverage([static, m4, m5], apart, CFG, seniority)
+    assert 2 in m4.registered and 2 in m5.registered
