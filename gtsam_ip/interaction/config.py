@@ -29,6 +29,36 @@ class InteractionConfig(ConfigSection):
         "pushed beyond its model's reach). Off: it is left out until it registers again, "
         "and what the frame shows of its object is a cluster like any other.",
     )
+    unsegmented_maps_act: bool = bounded(
+        False,
+        doc="Whether an object map that registered the latest frame but holds none of its "
+        "segments is still pushed and grasped. Such a pose is not the object's: a "
+        "self-similar texture registered a tile off, or two maps of one object claim its "
+        "segment and the contamination guard holds both back. Off: it is left out like a "
+        "lost map, and its object's segment is a cluster like any other (in the closed-loop "
+        "benchmark at 76a44a9, 107 of 1169 pushes went to such maps and moved no object).",
+    )
+    carve_free_space: bool = bounded(
+        True,
+        doc="An object map's model points that the latest frame sees through (free space: "
+        "the measured depth lies beyond them all around, carve_window_px, by more than "
+        "carve_margin_m) are left out of its hypothesis. A model is the union of the map's "
+        "keyframes; where its objects moved apart between them (a cluster still one map), "
+        "or its pose is off, some of it stands where the camera now sees the table, and a "
+        "push planned on it meets nothing. Points the frame cannot see (behind the object, "
+        "out of view, no depth) stay. A map left with fewer than min_hypothesis_points is "
+        "not a hypothesis on the frame.",
+    )
+    carve_margin_m: float = bounded(
+        0.02, 0.0, 1.0, doc="... how far beyond a point the depth must lie (m) ..."
+    )
+    carve_window_px: int = bounded(
+        4,
+        0,
+        50,
+        doc="... in every pixel within this many pixels of its projection (a few mm of pose "
+        "error puts a silhouette's points on the background behind it).",
+    )
     touch_distance_m: float = bounded(
         0.01, 0.0, 0.2, doc="Two hypotheses whose clouds come this close touch (m)."
     )

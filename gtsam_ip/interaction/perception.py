@@ -9,11 +9,14 @@ measured joints) into a :class:`SceneEstimate`:
 - the support: the static map's plane landmark that faces up in the base frame (the
   table), bounded by the extent of its accumulated inlier points (a rectangle of minimum
   area around their central ``support_extent_percentile`` range);
-- the object hypotheses: every active non-static map that registered the frame (one that
-  did not is where its object was, not where it is: left out unless ``lost_maps_act``), its
-  model cloud (the union of its
-  keyframes' segment clouds) moved to the base frame at the map's latest pose, ``T_base_map
-  = T_base_cam @ inv(T_map_cam)``; and every cluster the static map registered in this frame
+- the object hypotheses: every active non-static map that registered the frame and holds
+  one of its segments (one that did not is where its object was, not where it is: left out
+  unless ``lost_maps_act``; one holding no segment, unless ``unsegmented_maps_act``), its
+  model cloud (the union of its keyframes' segment clouds) moved to the base frame at the
+  map's latest pose, ``T_base_map = T_base_cam @ inv(T_map_cam)``, less the points the frame
+  sees through (``carve_free_space``: where a model's objects moved apart between its
+  keyframes, or its pose is off, part of it stands where the camera sees the table); and
+  every cluster the static map registered in this frame
   that stands on the support (before any push the whole scene is one map, and its clusters
   above the table are what a push can separate), its cloud the frame's segment cloud;
 - the frame's segment centroids (every cluster, for the potential field of the push
@@ -96,9 +99,9 @@ class SceneEstimate:
     static_map: str | None = None
     #: The centre of the arm's reach (its first joint) in the base frame, when known.
     reach_centre_base: np.ndarray | None = None
-    #: Object maps still active that did not register the frame (not hypotheses: their
-    #: pose is stale), and the maps made on this frame: what the memory needs to tell a
-    #: pushed keypoint-poor object's new map from a split.
+    #: Object maps still active that did not register the frame or hold none of its
+    #: segments (not hypotheses: their pose is stale), and the maps made on this frame:
+    #: what the memory needs to tell a pushed keypoint-poor object's new map from a split.
     lost_maps: frozenset[str] = frozenset()
     new_maps: frozenset[str] = frozenset()
 
@@ -151,6 +154,12 @@ def estimate_scene(
         support = support_from_map(static.map, T_base_map, cfg)
 
     owners: dict[int, list[str]] = {} if snap is None else dict(snap.registered_to)
+    T_cam_base = inv_T(T_base_cam)  # noqa: N806
+    seen_through = None
+    if meas is not None and meas.frame is not None:
+        seen_through = free_space_test(
+            meas.frame.depth, meas.intrinsics, cfg.carve_margin_m, cfg.carve_window_px
+        )
     hypotheses: list[Hypothesis] = []
     lost: set[str] = set()
     made: set[str] = set()
@@ -168,8 +177,18 @@ def estimate_scene(
         tracked = m.frame_pose(frame) is not None
         if not tracked and not cfg.lost_maps_act:
             continue
-        T_base_map = T_base_cam @ inv_T(track.T_map_cam_last)  # noqa: N806
         segs = tuple(sorted(s for s, ks in owners.items() if m.id in ks))
+        if tracked and not segs and snap is not None and not cfg.unsegmented_maps_act:
+            lost.add(m.id)  # a pose no segment of the frame bears out
+            continue
+        T_base_map = T_base_cam @ inv_T(track.T_map_cam_last)  # noqa: N806
+        if tracked and cfg.carve_free_space and seen_through is not None:
+            points_map = points_map[
+                ~seen_through(transform_points(T_cam_base @ T_base_map, points_map))
+            ]
+            if len(points_map) < cfg.min_hypothesis_points:
+                lost.add(m.id)  # the frame sees the table where its model stands
+                continue
         hypotheses.append(
             Hypothesis(
                 id=m.id,
@@ -230,6 +249,44 @@ def estimate_scene(
         lost_maps=frozenset(lost),
         new_maps=frozenset(made),
     )
+
+
+def free_space_test(depth: np.ndarray, intrinsics, margin_m: float, window_px: int):
+    """A test of (N, 3) camera-frame points: True where the ``depth`` image ((H, W) metres,
+    NaN invalid) sees through the point, its measured depth beyond it by more than
+    ``margin_m`` at every pixel within ``window_px`` of its projection (a square window;
+    a pixel without depth there keeps the point). Points behind the camera or outside the
+    image are never seen through."""
+    import cv2
+
+    d = np.where(np.isfinite(depth), depth, 0.0).astype(np.float32)
+    if window_px > 0:
+        d = cv2.erode(d, np.ones((2 * window_px + 1,) * 2, np.uint8))  # the window's minimum
+    K = np.array(  # noqa: N806
+        [[intrinsics.fx, 0.0, intrinsics.cx], [0.0, intrinsics.fy, intrinsics.cy], [0, 0, 1]]
+    )
+    dist = None if intrinsics.distortion is None else np.asarray(intrinsics.distortion, float)
+    h, w = d.shape
+
+    def seen_through(p_cam: np.ndarray) -> np.ndarray:
+        p_cam = np.asarray(p_cam, dtype=np.float64).reshape(-1, 3)
+        out = np.zeros(len(p_cam), dtype=bool)
+        front = p_cam[:, 2] > 1e-3
+        if not front.any():
+            return out
+        q = p_cam[front]
+        if dist is None:
+            uv = (q[:, :2] / q[:, 2:3]) @ K[:2, :2].T + K[:2, 2]
+        else:
+            uv = cv2.projectPoints(q, np.zeros(3), np.zeros(3), K, dist)[0].reshape(-1, 2)
+        u, v = np.rint(uv[:, 0]).astype(np.int64), np.rint(uv[:, 1]).astype(np.int64)
+        inside = (u >= 0) & (u < w) & (v >= 0) & (v < h)
+        far = np.zeros(len(q), dtype=bool)
+        far[inside] = d[v[inside], u[inside]] > q[inside, 2] + margin_m
+        out[np.flatnonzero(front)] = far
+        return out
+
+    return seen_through
 
 
 def support_from_map(static_map, T_base_map: np.ndarray, cfg: InteractionConfig):  # noqa: N803

@@ -213,3 +213,76 @@ def test_touching_object_maps_divide_their_segment_and_split_off_what_they_left_
     assert [e["frame"] for e in held if e["event"] == "split"] == [1]
     assert not any(e["event"] == "segment_divided" for e in held)
     assert {e["frame"] for e in held if e["event"] == "contamination_skip"} >= {3, 4}
+
+
+def test_a_map_holding_no_segment_of_the_frame_is_not_a_hypothesis():
+    # After one push of two_objects both boxes have maps, each holding its segment. Were a
+    # map's segment held by no map (a self-similar texture registered a tile off, two maps
+    # of one object held back by the contamination guard), its pose is not its object's:
+    # it is left out like a lost map, and its object's segment is a cluster of its own.
+    scene = load_scene(SCENES_DIR / "two_objects.yaml")
+    config = InteractionConfig(max_pushes=1)
+    with TabletopEnv(scene, seed=1) as env:
+        runner = EpisodeRunner(env, make_policy("singulate", config), config=config, seed=1)
+        runner.run()
+        T_base_cam = runner.frames[-1].T_base_cam  # noqa: N806
+        before = estimate_scene(runner.pipeline, T_base_cam, config)
+        maps = {h.id: h for h in before.hypotheses if h.kind == "map"}
+        assert len(maps) == 2 and all(h.segments and h.tracked for h in maps.values())
+        gone, kept = sorted(maps)
+        (segment,) = maps[gone].segments
+        snap = runner.pipeline.last_segments
+        runner.pipeline._last_segments = dataclasses.replace(
+            snap,
+            registered_to={s: [k for k in ks if k != gone] for s, ks in snap.registered_to.items()},
+        )
+        after = estimate_scene(runner.pipeline, T_base_cam, config)
+        ids = {h.id for h in after.hypotheses}
+        assert gone not in ids and kept in ids and gone in after.lost_maps
+        clusters = [h for h in after.hypotheses if h.kind == "cluster"]
+        assert [h.segments for h in clusters] == [(segment,)]
+        acting = dataclasses.replace(config, unsegmented_maps_act=True)
+        assert gone in {
+            h.id for h in estimate_scene(runner.pipeline, T_base_cam, acting).hypotheses
+        }
+
+
+def test_model_points_the_frame_sees_through_are_carved_from_a_hypothesis(monkeypatch):
+    # A ghost in a map's model: points 10 cm above the table, beside the map's object,
+    # where the frame sees the table (as a model keeps where one of its objects stood
+    # before it moved off). The hypothesis leaves them out; its own points stay.
+    scene = load_scene(SCENES_DIR / "two_objects.yaml")
+    config = InteractionConfig(max_pushes=1)
+    with TabletopEnv(scene, seed=1) as env:
+        runner = EpisodeRunner(env, make_policy("singulate", config), config=config, seed=1)
+        runner.run()
+        T_base_cam = runner.frames[-1].T_base_cam  # noqa: N806
+        before = {h.id: h for h in estimate_scene(runner.pipeline, T_base_cam, config).hypotheses}
+        track = next(t for t in runner.pipeline.maps.active() if t.id in before)
+        h = before[track.id]
+        T_map_base = np.linalg.inv(h.T_base_map)  # noqa: N806
+        # The support's height under the map's points, and a patch of the table 20 cm
+        # beside them (away from the other box), 10 cm above it.
+        top = np.percentile(h.points_base[:, 2], 1)
+        xy = h.points_base[:, :2].mean(axis=0)
+        xy = xy + [0.0, 0.2 * np.sign(xy[1])]
+        g = np.stack(np.meshgrid(np.linspace(-0.02, 0.02, 9), np.linspace(-0.02, 0.02, 9)), -1)
+        ghost_base = np.column_stack([g.reshape(-1, 2) + xy, np.full(81, top + 0.10)])
+        ghost_map = (T_map_base[:3, :3] @ ghost_base.T).T + T_map_base[:3, 3]
+        real = track.map.model_points
+
+        def with_ghost():
+            points, colours = real()
+            return np.vstack([points, ghost_map]), np.vstack([colours, colours[:81]])
+
+        monkeypatch.setattr(track.map, "model_points", with_ghost)
+        carved = estimate_scene(runner.pipeline, T_base_cam, config).by_id(h.id)
+        kept = estimate_scene(
+            runner.pipeline, T_base_cam, dataclasses.replace(config, carve_free_space=False)
+        ).by_id(h.id)
+    assert len(kept.points_base) == len(h.points_base) + 81
+    # The map's own points all stay; of the ghost, all but those near the simulated depth's
+    # dropouts on the table (a pixel without depth keeps a point).
+    n = len(h.points_base)
+    np.testing.assert_allclose(carved.points_base[:n], h.points_base)
+    assert len(carved.points_base) - n <= 81 // 4
