@@ -69,7 +69,7 @@ from gtsam_ip.mapping.object_map import ObjectMap
 from gtsam_ip.registration.config import RegistrationConfig
 from gtsam_ip.registration.dense import DenseImage
 from gtsam_ip.registration.register import register_at_pose, register_segments, segment_counts
-from gtsam_ip.registration.types import PosePrior, RegistrationResult
+from gtsam_ip.registration.types import MotionGate, PosePrior, RegistrationResult
 from gtsam_ip.results import (
     FrameReport,
     MapFrameReport,
@@ -142,6 +142,8 @@ class Pipeline:
         self._depth_offsets_ns: list[int] = []  # depth stamp minus colour stamp, per frame
         self.priors: dict[str, PosePrior] = {}  # this frame's kinematic priors, by map
         self.kinematics_only: set[str] = set()  # maps tracked on the kinematic prior alone
+        self._next_gates: dict[str, MotionGate] = {}  # for the next frame (expect_motion)
+        self.gates: dict[str, MotionGate] = {}  # this frame's motion gates, by map
 
     def process(self, frame: RGBDFrame, next_frame: RGBDFrame | None = None) -> FrameReport:
         """Process one frame (the first usable one starts the static map); its report.
@@ -220,6 +222,13 @@ class Pipeline:
         if self._last_segments is not None:
             self._kept_segments[label] = self._last_segments
 
+    def expect_motion(self, map_id: str, gate: MotionGate) -> None:
+        """What the caller did to map ``map_id``'s object before the next frame (a push):
+        that frame's registration of the map, and its recovery's candidates, keep to
+        ``gate``. Identical objects and self-similar textures give other consensuses (the
+        unmoved twin, the box turned half round) that the motion rules out."""
+        self._next_gates[map_id] = gate
+
     def retire(self, map_id: str, reason: str) -> None:
         """End an active map without children (``reason``, e.g. ``"grasped"``: its object
         left the scene): it is no longer registered, and keeps its status in the results."""
@@ -293,8 +302,11 @@ class Pipeline:
             for t in self.maps.active()
             if (p := kinematic_prior(t, meas.frame, cfg.management)) is not None
         }
+        active = {t.id for t in self.maps.active()}
+        self.gates = {k: g for k, g in self._next_gates.items() if k in active}
+        self._next_gates = {}
         regs = self.maps.register(
-            meas, cfg.registration, seed=cfg.seed + meas.frame_index, priors=priors
+            meas, cfg.registration, seed=cfg.seed + meas.frame_index, priors=priors | self.gates
         )
         #: map -> (how, inliers, the candidates not tried yet) of the recovered registrations
         #: this frame; reported (``tracking_recovered``) once the checks have kept them.
@@ -841,6 +853,7 @@ class Pipeline:
         with how it was found."""
         guesses = meas.beside_sift[1] if isinstance(meas.beside_sift, tuple) else {}
         track = self.maps[k]
+        gate = self.gates.get(k)
         for result, matches, how in recover(
             meas,
             track,
@@ -848,7 +861,8 @@ class Pipeline:
             self.config.seed + meas.frame_index,
             prediction(track, guesses.get(k)),
         ):
-            yield FrameRegistration(result, matches), how
+            if gate is None or gate.admits(result.T_map_cam):
+                yield FrameRegistration(result, matches), how
 
     def _recover(self, meas: FrameMeasurements, regs: dict[str, FrameRegistration]) -> None:
         """Maps that could not register the frame try guided matching from their predicted

@@ -59,6 +59,23 @@ class InteractionConfig(ConfigSection):
         doc="... in every pixel within this many pixels of its projection (a few mm of pose "
         "error puts a silhouette's points on the background behind it).",
     )
+    push_motion_gate: bool = bounded(
+        True,
+        doc="A pushed object map's registration on the next frame keeps to what the push "
+        "can have done (registration/types.py MotionGate): its model's centroid moved along "
+        "the push, from not at all to the push's distance (push_gate_margin_m beyond "
+        "either end, push_gate_side_m to either side), turned at most push_gate_turn_rad. "
+        "Identical objects and self-similar textures give other consensuses (the unmoved "
+        "twin, a tiled box turned half round); without an admissible one the registration "
+        "fails and the recovery, held to the same gate, or the depth goes on.",
+    )
+    push_gate_margin_m: float = bounded(
+        0.03, 0.0, 1.0, doc="... how far behind its start or beyond the push's end (m) ..."
+    )
+    push_gate_side_m: float = bounded(
+        0.04, 0.0, 1.0, doc="... how far to either side of the push's line (m) ..."
+    )
+    push_gate_turn_rad: float = bounded(1.0, 0.0, 3.2, doc="... and the most it turned (rad).")
     touch_distance_m: float = bounded(
         0.01, 0.0, 0.2, doc="Two hypotheses whose clouds come this close touch (m)."
     )

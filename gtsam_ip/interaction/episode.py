@@ -49,6 +49,7 @@ from gtsam_ip.interaction.env import TabletopEnv
 from gtsam_ip.interaction.perception import MAP, Hypothesis, SceneEstimate, estimate_scene
 from gtsam_ip.interaction.policies import MapMemory, Memory, Policy, PushCandidate
 from gtsam_ip.pipeline import FrameObserver, Pipeline, PipelineConfig, PipelineView
+from gtsam_ip.registration.types import MotionGate
 from gtsam_ip.results import RunResult
 from gtsam_ip.robot.push import COLLISION, UNREACHABLE, Obstacle, PushPlanner
 from gtsam_ip.types import ROBOT_MASK_VALUE, RGBDFrame
@@ -556,6 +557,8 @@ class EpisodeRunner:
             # The policy's hand start, or the plan's (the paper's pushes have no estimate).
             start = cand.start_base if cand.start_base is not None else plan.line_start
             self.memory.pushed(h, start, plan.angle_rad)
+            if h.kind == MAP and cfg.push_motion_gate:
+                self._expect_push(scene, h, plan.angle_rad, plan.distance_m)
             if h.kind == MAP and h.id in self.memory.maps:
                 self.memory.maps[h.id].pushes += 1
                 self.memory.maps[h.id].pushes_since_keyframe += 1
@@ -563,6 +566,30 @@ class EpisodeRunner:
                 self.memory.maps[h.id].grasp_due = True
         self._log(inter)
         return obs_next
+
+    def _expect_push(self, scene: SceneEstimate, h: Hypothesis, angle: float, distance: float):
+        """Tell the pipeline that map ``h`` was pushed ``distance`` along ``angle`` (base
+        frame, in the support's plane): its next registration keeps to the push's gate
+        (``push_gate_*``; :class:`~gtsam_ip.registration.types.MotionGate`)."""
+        cfg = self.config
+        track = self.pipeline.maps[h.map_id]
+        points_map, _ = track.map.model_points()
+        if track.T_map_cam_last is None or not len(points_map):
+            return
+        direction_base = np.array([math.cos(angle), math.sin(angle), 0.0])
+        direction_cam = scene.T_base_cam[:3, :3].T @ direction_base
+        self.pipeline.expect_motion(
+            h.map_id,
+            MotionGate(
+                np.array(track.T_map_cam_last),
+                points_map.mean(axis=0),
+                direction_cam,
+                float(distance),
+                cfg.push_gate_margin_m,
+                cfg.push_gate_side_m,
+                cfg.push_gate_turn_rad,
+            ),
+        )
 
     # ------------------------------------------------------------------ grasps
     def propose_grasps(self, scene: SceneEstimate, h: Hypothesis) -> list[GraspCandidate]:

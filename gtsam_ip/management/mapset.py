@@ -28,7 +28,7 @@ from gtsam_ip.registration.config import RegistrationConfig
 from gtsam_ip.registration.dense import DenseImage
 from gtsam_ip.registration.matching import PointMatches, match_descriptors
 from gtsam_ip.registration.register import register_frame
-from gtsam_ip.registration.types import LandmarkView, PosePrior, RegistrationResult
+from gtsam_ip.registration.types import LandmarkView, MotionGate, PosePrior, RegistrationResult
 
 
 @dataclass
@@ -200,7 +200,7 @@ class MapSet:
         meas: FrameMeasurements,
         config: RegistrationConfig,
         seed: int,
-        priors: dict[str, PosePrior] | None = None,
+        priors: dict[str, PosePrior | MotionGate] | None = None,
     ) -> dict[str, FrameRegistration]:
         """Frame-based registration of ``meas`` to every active map (one matching pass);
         ``priors`` holds what the robot's kinematics say of a map's pose of the frame."""

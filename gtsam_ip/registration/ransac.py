@@ -34,7 +34,7 @@ import numpy as np
 from gtsam_ip.depth_model import axial_sigma_m
 from gtsam_ip.registration import solvers
 from gtsam_ip.registration.config import DEFAULT_CONFIG, RegistrationConfig
-from gtsam_ip.registration.types import PosePrior
+from gtsam_ip.registration.types import MotionGate, PosePrior
 
 log = logging.getLogger(__name__)
 
@@ -369,7 +369,7 @@ def ransac_register(
     config: RegistrationConfig = DEFAULT_CONFIG,
     rng: np.random.Generator | None = None,
     T_guess: np.ndarray | None = None,
-    prior: PosePrior | None = None,
+    prior: PosePrior | MotionGate | None = None,
 ) -> RansacResult:
     """Robustly estimate T_map_cam from point matches and candidate plane pairs.
 
@@ -479,7 +479,7 @@ def ransac_register(
         best_kind=best["kind"],
         hypothesis_score=best["score"],
     )
-    if best["T"] is None and prior is not None:
+    if best["T"] is None and prior is not None and prior.fallback:
         return pose_inliers(corr, prior.T_map_cam, config)
     if best["T"] is None:
         total = sum(drawn.values())

@@ -27,6 +27,7 @@ from gtsam_ip.registration.matching import PointMatches, match_descriptors
 from gtsam_ip.registration.ransac import Correspondences, pose_inliers, ransac_register
 from gtsam_ip.registration.types import (
     LandmarkView,
+    MotionGate,
     PosePrior,
     RegistrationResult,
     SegmentCounts,
@@ -80,7 +81,7 @@ def register_frame(
     seed: int = 0,
     T_map_cam_guess: np.ndarray | None = None,
     matches: PointMatches | None = None,
-    prior: PosePrior | None = None,
+    prior: PosePrior | MotionGate | None = None,
 ) -> RegistrationResult:
     """Frame-based registration of ``meas`` to the map ``view``: the dominant motion.
 

@@ -55,6 +55,8 @@ class PosePrior:
     sigma_rad: float
     gate_sigmas: float
 
+    fallback = True  # without an admissible consensus, the inliers at its pose decide
+
     def distances(self, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:  # noqa: N803
         """Translation (m) and rotation (rad) of poses ``T`` ((4, 4) or (B, 4, 4)) from the
         prior's."""
@@ -69,6 +71,56 @@ class PosePrior:
         """Whether each pose is within the gate (an array for (B, 4, 4), else a bool)."""
         dt, dr = self.distances(T)
         ok = (dt <= self.gate_sigmas * self.sigma_m) & (dr <= self.gate_sigmas * self.sigma_rad)
+        return ok if np.ndim(T) == 3 else bool(ok[0])
+
+
+@dataclass(frozen=True)
+class MotionGate:
+    """What a push says of a pushed object map's ``T_map_cam`` on the next frame: its
+    object moved, if at all, along the push. Admitted are the poses that put the object's
+    ``pivot_map`` (its model's centroid, map frame) within ``side_m`` of the segment from
+    where it was (``T_map_cam_before``) to ``distance_m`` along ``direction_cam`` (the push's
+    direction, camera frame), ``margin_m`` beyond either end, the object turned at most
+    ``turn_rad``. Unlike a :class:`PosePrior` it is a gate only: with no admissible
+    consensus the registration fails (the object may have been knocked anywhere).
+    ``T_map_cam`` is the pose halfway along the push (registration's starting guess)."""
+
+    T_map_cam_before: np.ndarray  # noqa: N815
+    pivot_map: np.ndarray
+    direction_cam: np.ndarray
+    distance_m: float
+    margin_m: float
+    side_m: float
+    turn_rad: float
+
+    fallback = False  # no pose of its own to fall back on
+
+    @property
+    def T_map_cam(self) -> np.ndarray:  # noqa: N802
+        T_cam_map = np.linalg.inv(self.T_map_cam_before)  # noqa: N806
+        T_cam_map[:3, 3] += 0.5 * self.distance_m * np.asarray(self.direction_cam, float)
+        return np.linalg.inv(T_cam_map)
+
+    def admits(self, T: np.ndarray) -> np.ndarray:  # noqa: N803
+        """Whether each pose is within the gate (an array for (B, 4, 4), else a bool)."""
+        Ts = np.asarray(T, dtype=float).reshape(-1, 4, 4)  # noqa: N806
+        before = np.asarray(self.T_map_cam_before, dtype=float)
+        pivot = np.asarray(self.pivot_map, dtype=float)
+        u = np.asarray(self.direction_cam, dtype=float)
+        # The pivot in the camera frame: R^T (p - t) for T_map_cam = [R | t].
+        c0 = before[:3, :3].T @ (pivot - before[:3, 3])
+        c = np.einsum("bji,bj->bi", Ts[:, :3, :3], pivot[None] - Ts[:, :3, 3])
+        d = c - c0
+        along = d @ u
+        side = np.linalg.norm(d - along[:, None] * u[None], axis=1)
+        R = np.einsum("ji,bjk->bik", before[:3, :3], Ts[:, :3, :3])  # noqa: N806
+        cos = np.clip((np.trace(R, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
+        ok = (
+            (along >= -self.margin_m)
+            & (along <= self.distance_m + self.margin_m)
+            & (side <= self.side_m)
+            & (np.arccos(cos) <= self.turn_rad)
+        )
         return ok if np.ndim(T) == 3 else bool(ok[0])
 
 

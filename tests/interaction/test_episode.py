@@ -286,3 +286,20 @@ def test_model_points_the_frame_sees_through_are_carved_from_a_hypothesis(monkey
     n = len(h.points_base)
     np.testing.assert_allclose(carved.points_base[:n], h.points_base)
     assert len(carved.points_base) - n <= 81 // 4
+
+
+def test_a_pushed_map_is_registered_within_its_push_gate_on_the_next_frame_only():
+    # two_objects seed 1: the first push splits a box off; the next pushes its map. The
+    # frame after that push is registered with the push's gate on that map, the others not.
+    scene = load_scene(SCENES_DIR / "two_objects.yaml")
+    config = InteractionConfig(max_pushes=3)
+    gates: list[set[str]] = []
+    with TabletopEnv(scene, seed=1) as env:
+        runner = EpisodeRunner(env, make_policy("singulate", config), config=config, seed=1)
+        runner.on_frame = lambda frame, report: gates.append(set(runner.pipeline.gates))
+        result = runner.run()
+    pushes = [i for i in result.interactions if i.kind == "push" and i.outcome == "done"]
+    for i in pushes:
+        expected = {i.map} if i.hypothesis == i.map else set()  # a map's push, not a cluster's
+        assert gates[i.frame + 1] == expected, (i.frame, i.hypothesis, gates)
+    assert any(gates) and not gates[0]
