@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from gtsam_ip.config import ConfigSection, bounded, load_yaml_mapping
 from gtsam_ip.errors import GtsamIpError, InputError
@@ -368,7 +369,11 @@ class Pipeline:
                 if not t.map.static
             }
             contested = resolve_by_coverage(
-                list(classes.values()), evidence, cfg.management, seniority
+                list(classes.values()),
+                evidence,
+                cfg.management,
+                seniority,
+                lambda a, b: self._same_place(a, b, regs, rescued),
             )
             for given_up in contested:
                 self._event(meas, "contamination_resolved", **given_up)
@@ -518,6 +523,30 @@ class Pipeline:
             self.dense.update_references(meas, dense_frame, after, set(rescued), self.maps)
         self._remember_segments(meas, after)
         self._fill_summary(report)
+
+    def _same_place(
+        self,
+        a: str,
+        b: str,
+        regs: dict[str, FrameRegistration],
+        rescued: dict[str, np.ndarray],
+    ) -> bool:
+        """Whether maps ``a`` and ``b``'s models stand in one place at their poses of the
+        frame (``duplicate_overlap_m``, ``duplicate_min_overlap``): two maps of one object."""
+        cfg = self.config.management
+        clouds = []
+        for k in (a, b):
+            fr = regs.get(k)
+            T = rescued.get(
+                k, fr.result.T_map_cam if fr is not None and fr.result.success else None
+            )  # noqa: N806
+            points, _ = self.maps[k].map.model_points()
+            if T is None or not len(points):
+                return False
+            clouds.append(transform_points(inv_T(T), points))
+        small, big = sorted(clouds, key=len)
+        d, _ = cKDTree(big).query(small, k=1, distance_upper_bound=cfg.duplicate_overlap_m)
+        return bool(np.isfinite(d).mean() >= cfg.duplicate_min_overlap)
 
     def _hold_to_kinematics(
         self,

@@ -287,12 +287,31 @@ class ManagementConfig(ConfigSection):
     duplicate_claims_to_senior: bool = bounded(
         True,
         doc="A segment two object maps claim where both saw its surface where it is now "
-        "(depth agreeing on at least dense_min_coverage of it: two maps of one object, as "
+        "(depth agreeing on at least duplicate_min_agreement of it) and whose models overlap "
+        "(duplicate_overlap_m): two maps of one object, as "
         "when a map lost its object for a frame and the object started a map of its own) "
         "goes to the one with more keyframes, then the older; the other gives it up. False: "
         "the contamination guard holds both back on every frame, and neither keyframes, "
         "splits or is grasped again.",
     )
+    duplicate_min_agreement: float = bounded(
+        0.8,
+        0.0,
+        1.0,
+        doc="... the share of the segment where each of them saw its surface where it is now "
+        "(two touching objects in one segment agree about half each; two maps of one box, "
+        "0.87-0.88 on revealed_object seed 3).",
+    )
+    duplicate_overlap_m: float = bounded(
+        0.01,
+        0.0,
+        0.2,
+        doc="... and whose models stand in one place: at least duplicate_min_overlap of the "
+        "smaller model's points within this distance (m) of the other's, at their poses of "
+        "the frame (two touching objects in one segment, each at rest, agree on all of it "
+        "by depth, but their models meet only where they touch).",
+    )
+    duplicate_min_overlap: float = bounded(0.5, 0.0, 1.0, doc="... (see duplicate_overlap_m).")
     divide_shared_segments: bool = bounded(
         True,
         doc="A cluster segment that several maps register (touching objects the depth "

@@ -18,7 +18,7 @@ whose latest frame saw that space.
 from __future__ import annotations
 
 import itertools
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -74,6 +74,7 @@ def resolve_by_coverage(
     evidence: Mapping[str, MapEvidence],
     config: ManagementConfig,
     seniority: Mapping[str, tuple] | None = None,
+    same_object: Callable[[str, str], bool] | None = None,
 ) -> list[dict]:
     """Segments two maps claim (registered to or matched with both: by keypoints, or, a
     keypoint-poor segment, registered by depth) that the depth says belong to one. Against
@@ -89,11 +90,12 @@ def resolve_by_coverage(
     events).
 
     Object maps that both saw the segment's surface where it is now (agreeing on at least
-    ``dense_min_coverage`` of it) are two maps of one object (a map lost for a frame while
-    its object started another); with ``config.duplicate_claims_to_senior`` and
-    ``seniority`` (per object map, smaller first: e.g. fewer keyframes last, then younger),
-    the first keeps the segment and the others give it up. Static maps are never in
-    ``seniority`` and never take part."""
+    ``duplicate_min_agreement`` of it) and whose models stand in one place
+    (``same_object(k, l)``) are two maps of one object (a map lost for a frame while its
+    object started another); with ``config.duplicate_claims_to_senior``, ``seniority`` (per
+    object map, smaller first: e.g. fewer keyframes last, then younger) and ``same_object``,
+    the first keeps the segment and the others that are its object give it up. Static maps
+    are never in ``seniority`` and never take part."""
     by_map = {c.map_id: c for c in classes}
     claims: dict[int, list[str]] = {}
     for c in classes:
@@ -123,11 +125,13 @@ def resolve_by_coverage(
         twins = [
             k
             for k, v in seen.items()
-            if k not in given_up and v[1] >= config.dense_min_coverage and k in (seniority or {})
+            if k not in given_up
+            and v[1] >= config.duplicate_min_agreement
+            and k in (seniority or {})
         ]
-        if config.duplicate_claims_to_senior and len(twins) > 1:
+        if config.duplicate_claims_to_senior and same_object is not None and len(twins) > 1:
             twins.sort(key=lambda k: seniority[k])
-            given_up |= set(twins[1:])
+            given_up |= {k for k in twins[1:] if same_object(twins[0], k)}
         if not given_up:
             continue
         for k in given_up:

@@ -190,8 +190,9 @@ def _cluster_four(divide: bool):
         base, management=dataclasses.replace(base.management, divide_shared_segments=divide)
     )
     # The push sequence the docstring below describes: one proposal at a time (pushed
-    # whole, the cluster's first pushes go elsewhere).
-    config = InteractionConfig(max_pushes=4, push_whole=False)
+    # whole, the cluster's first pushes go elsewhere), and the box maps pushed while the
+    # guard holds their segment back (left out, the next pushes go elsewhere too).
+    config = InteractionConfig(max_pushes=4, push_whole=False, unsegmented_maps_act=True)
     with TabletopEnv(load_scene(SCENES_DIR / "cluster_four.yaml"), seed=0) as env:
         runner = EpisodeRunner(
             env, make_policy("singulate", config), pipeline_config=pipeline, config=config

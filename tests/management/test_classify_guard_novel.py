@@ -166,9 +166,10 @@ def test_a_contested_segment_goes_to_the_map_that_saw_it_and_an_ignored_one_to_n
 
 def test_two_object_maps_of_one_object_leave_its_segment_to_the_senior():
     # m4 and m5 both hold segment 2 by keypoints and both saw its surface where it is now
-    # (m4 lost its object for a frame, and the object started m5): two maps of one object.
-    # The guard alone would hold both back on every frame; the senior (more keyframes)
-    # keeps the segment, the other holds it as unmatched. The static map never takes part.
+    # (m4 lost its object for a frame, and the object started m5), and their models stand
+    # in one place: two maps of one object. The guard alone would hold both back on every
+    # frame; the senior (more keyframes) keeps the segment, the other holds it as
+    # unmatched. The static map never takes part.
     def claims():
         return [
             SegmentClasses("m3", registered={0}, matched={2}),
@@ -184,21 +185,28 @@ def test_two_object_maps_of_one_object_leave_its_segment_to_the_senior():
     }
     seniority = {"m4": (-2, 2, "m4"), "m5": (-1, 5, "m5")}
     static, m4, m5 = claims()
-    given_up = resolve_by_coverage([static, m4, m5], evidence, CFG, seniority)
+    together = lambda a, b: True  # noqa: E731
+    given_up = resolve_by_coverage([static, m4, m5], evidence, CFG, seniority, together)
     assert [(g["segment"], g["kept_by"], g["given_up_by"]) for g in given_up] == [
         (2, ["m4"], ["m3", "m5"])
     ]
     assert m4.registered == {2} and m5.unmatched == {2} and m5.registered == set()
     assert find_contamination([static, m4, m5]) == []
-    # Without the seniority (or with the rule off) both keep it, and the guard holds both.
-    for kwargs in ({}, {"config": ManagementConfig(duplicate_claims_to_senior=False)}):
+    # Models apart (two touching objects at rest in one segment: each map's latest frame
+    # agrees with all of it), no seniority, or the rule off: both keep it, the guard holds
+    # both.
+    off = ManagementConfig(duplicate_claims_to_senior=False)
+    for cfg, rank, same in (
+        (CFG, seniority, lambda a, b: False),
+        (CFG, None, together),
+        (off, seniority, together),
+    ):
         static, m4, m5 = claims()
-        cfg = kwargs.get("config", CFG)
-        resolve_by_coverage([static, m4, m5], evidence, cfg, None if not kwargs else seniority)
+        resolve_by_coverage([static, m4, m5], evidence, cfg, rank, same)
         assert maps_at_risk(find_contamination([static, m4, m5])) == {"m4", "m5"}
-    # One that did not see the surface where it is now is no duplicate: nothing is decided
-    # by seniority (the coverage rule alone, which keeps both here).
+    # One that saw the surface where it is now on under duplicate_min_agreement (0.8) of
+    # the segment is no duplicate (the coverage rule alone, which keeps both here).
     static, m4, m5 = claims()
-    apart = dict(evidence, m5=MapEvidence("m5", 0, 0.9, 1000, {2: SegmentEvidence(100, 48, 0, 0)}))
-    resolve_by_coverage([static, m4, m5], apart, CFG, seniority)
+    apart = dict(evidence, m5=MapEvidence("m5", 0, 0.9, 1000, {2: SegmentEvidence(100, 60, 0, 0)}))
+    resolve_by_coverage([static, m4, m5], apart, CFG, seniority, together)
     assert 2 in m4.registered and 2 in m5.registered
