@@ -537,13 +537,12 @@ class Pipeline:
         clouds = []
         for k in (a, b):
             fr = regs.get(k)
-            T = rescued.get(
-                k, fr.result.T_map_cam if fr is not None and fr.result.success else None
-            )  # noqa: N806
+            pose = fr.result.T_map_cam if fr is not None and fr.result.success else None
+            pose = rescued.get(k, pose)
             points, _ = self.maps[k].map.model_points()
-            if T is None or not len(points):
+            if pose is None or not len(points):
                 return False
-            clouds.append(transform_points(inv_T(T), points))
+            clouds.append(transform_points(inv_T(pose), points))  # the camera frame
         small, big = sorted(clouds, key=len)
         d, _ = cKDTree(big).query(small, k=1, distance_upper_bound=cfg.duplicate_overlap_m)
         return bool(np.isfinite(d).mean() >= cfg.duplicate_min_overlap)
