@@ -568,15 +568,15 @@ class EpisodeRunner:
         return obs_next
 
     def _expect_push(self, scene: SceneEstimate, h: Hypothesis, angle: float, distance: float):
-        """Tell the pipeline that map ``h`` was pushed ``distance`` along ``angle`` (base
-        frame, in the support's plane): its next registration keeps to the push's gate
-        (``push_gate_*``; :class:`~gtsam_ip.registration.types.MotionGate`)."""
+        """Tell the pipeline that map ``h`` was pushed ``distance`` along ``angle`` (in the
+        support's plane, from its x side towards y): its next registration keeps to the
+        push's gate (``push_gate_*``; :class:`~gtsam_ip.registration.types.MotionGate`)."""
         cfg = self.config
         track = self.pipeline.maps[h.map_id]
         points_map, _ = track.map.model_points()
-        if track.T_map_cam_last is None or not len(points_map):
+        if track.T_map_cam_last is None or not len(points_map) or scene.support is None:
             return
-        direction_base = np.array([math.cos(angle), math.sin(angle), 0.0])
+        direction_base = scene.support.direction(angle)
         direction_cam = scene.T_base_cam[:3, :3].T @ direction_base
         self.pipeline.expect_motion(
             h.map_id,

@@ -290,17 +290,50 @@ def test_model_points_the_frame_sees_through_are_carved_from_a_hypothesis(monkey
 
 
 def test_a_pushed_map_is_registered_within_its_push_gate_on_the_next_frame_only():
-    # two_objects seed 1: the first push splits a box off; the next pushes its map. The
-    # frame after that push is registered with the push's gate on that map, the others not.
-    scene = load_scene(SCENES_DIR / "two_objects.yaml")
-    config = InteractionConfig(max_pushes=3)
+    # three_objects seed 0: three pushes split the objects off the static map's clusters;
+    # the fourth pushes the soup can's map. The frame after that push is registered with the
+    # push's gate on that map, the others not. (The table's sides are not the base's axes
+    # here: the push angle is the support's.)
+    scene = load_scene(SCENES_DIR / "three_objects.yaml")
+    config = InteractionConfig(max_pushes=4)
     gates: list[set[str]] = []
-    with TabletopEnv(scene, seed=1) as env:
-        runner = EpisodeRunner(env, make_policy("singulate", config), config=config, seed=1)
-        runner.on_frame = lambda frame, report: gates.append(set(runner.pipeline.gates))
+    along: dict[int, float] = {}  # frame -> how far the pushed map's model moved along it
+
+    seen: list = []
+    cosines: list[float] = []
+
+    def on_frame(frame, report):
+        gates.append(set(runner.pipeline.gates))
+        if runner.pipeline.gates:
+            # The gate's direction is the pushed object's true motion (ground truth: scoring
+            # and tests only), seen from the camera.
+            before, now = seen[-1].ground_truth, frame.ground_truth
+            R_cam_world = now.T_world_cam[:3, :3].T  # noqa: N806
+            motion = {
+                name: R_cam_world @ (now.T_world_obj[name][:3, 3] - T[:3, 3])
+                for name, T in before.T_world_obj.items()
+            }
+            pushed = max(motion.values(), key=np.linalg.norm)
+            for g in runner.pipeline.gates.values():
+                cosines.append(float(pushed @ g.direction_cam / np.linalg.norm(pushed)))
+        seen.append(frame)
+        for k, g in runner.pipeline.gates.items():
+            T = runner.pipeline.maps[k].map.frame_pose(frame.index)  # noqa: N806
+            assert T is not None, f"map {k} lost on frame {frame.index}, after its push"
+            assert g.admits(T)
+            c0 = g.T_map_cam_before[:3, :3].T @ (g.pivot_map - g.T_map_cam_before[:3, 3])
+            c = T[:3, :3].T @ (g.pivot_map - T[:3, 3])
+            along[frame.index] = float((c - c0) @ g.direction_cam)
+
+    with TabletopEnv(scene, seed=0) as env:
+        runner = EpisodeRunner(env, make_policy("singulate", config), config=config, seed=0)
+        runner.on_frame = on_frame
         result = runner.run()
     pushes = [i for i in result.interactions if i.kind == "push" and i.outcome == "done"]
     for i in pushes:
         expected = {i.map} if i.hypothesis == i.map else set()  # a map's push, not a cluster's
         assert gates[i.frame + 1] == expected, (i.frame, i.hypothesis, gates)
     assert any(gates) and not gates[0]
+    # The map registered where the push took its object: centimetres along the push.
+    assert along and all(d > 0.02 for d in along.values()), along
+    assert cosines and min(cosines) > 0.8, cosines
