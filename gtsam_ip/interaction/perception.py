@@ -16,9 +16,9 @@ measured joints) into a :class:`SceneEstimate`:
   map's latest pose, ``T_base_map = T_base_cam @ inv(T_map_cam)``, less the points the frame
   sees through (``carve_free_space``: where a model's objects moved apart between its
   keyframes, or its pose is off, part of it stands where the camera sees the table); and
-  every cluster the static map registered in this frame
-  that stands on the support (before any push the whole scene is one map, and its clusters
-  above the table are what a push can separate), its cloud the frame's segment cloud;
+  every cluster the static map registered in this frame that stands on the support (before
+  any push the whole scene is one map, and its clusters above the table are what a push can
+  separate), its cloud the frame's segment cloud;
 - the frame's segment centroids (every cluster, for the potential field of the push
   direction) and which hypotheses touch (their clouds within ``touch_distance_m``).
 """
@@ -154,9 +154,8 @@ def estimate_scene(
         support = support_from_map(static.map, T_base_map, cfg)
 
     owners: dict[int, list[str]] = {} if snap is None else dict(snap.registered_to)
-    T_cam_base = inv_T(T_base_cam)  # noqa: N806
     seen_through = None
-    if meas is not None and meas.frame is not None:
+    if cfg.carve_free_space and meas is not None and meas.frame is not None:
         seen_through = free_space_test(
             meas.frame.depth, meas.intrinsics, cfg.carve_margin_m, cfg.carve_window_px
         )
@@ -181,11 +180,10 @@ def estimate_scene(
         if tracked and not segs and snap is not None and not cfg.unsegmented_maps_act:
             lost.add(m.id)  # a pose no segment of the frame bears out
             continue
-        T_base_map = T_base_cam @ inv_T(track.T_map_cam_last)  # noqa: N806
-        if tracked and cfg.carve_free_space and seen_through is not None:
-            points_map = points_map[
-                ~seen_through(transform_points(T_cam_base @ T_base_map, points_map))
-            ]
+        T_cam_map = inv_T(track.T_map_cam_last)  # noqa: N806
+        T_base_map = T_base_cam @ T_cam_map  # noqa: N806
+        if tracked and seen_through is not None:
+            points_map = points_map[~seen_through(transform_points(T_cam_map, points_map))]
             if len(points_map) < cfg.min_hypothesis_points:
                 lost.add(m.id)  # the frame sees the table where its model stands
                 continue

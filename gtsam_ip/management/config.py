@@ -288,9 +288,9 @@ class ManagementConfig(ConfigSection):
         True,
         doc="A segment two object maps claim where both saw its surface where it is now "
         "(depth agreeing on at least duplicate_min_agreement of it) and whose models overlap "
-        "(duplicate_overlap_m): two maps of one object, as "
-        "when a map lost its object for a frame and the object started a map of its own) "
-        "goes to the one with more keyframes, then the older; the other gives it up. False: "
+        "(duplicate_overlap_m), two maps of one object (as when a map lost its object for a "
+        "frame and the object started a map of its own), goes to the one with more "
+        "keyframes, then the older; the other gives it up. False: "
         "the contamination guard holds both back on every frame, and neither keyframes, "
         "splits or is grasped again.",
     )

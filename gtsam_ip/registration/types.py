@@ -63,9 +63,7 @@ class PosePrior:
         T = np.asarray(T, dtype=float).reshape(-1, 4, 4)  # noqa: N806
         P = np.asarray(self.T_map_cam, dtype=float)  # noqa: N806
         dt = np.linalg.norm(T[:, :3, 3] - P[:3, 3], axis=1)
-        R = np.einsum("ji,bjk->bik", P[:3, :3], T[:, :3, :3])  # noqa: N806 - R_prior^T R
-        cos = np.clip((np.trace(R, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
-        return dt, np.arccos(cos)
+        return dt, _turns(P, T)
 
     def admits(self, T: np.ndarray) -> np.ndarray:  # noqa: N803
         """Whether each pose is within the gate (an array for (B, 4, 4), else a bool)."""
@@ -113,15 +111,20 @@ class MotionGate:
         d = c - c0
         along = d @ u
         side = np.linalg.norm(d - along[:, None] * u[None], axis=1)
-        R = np.einsum("ji,bjk->bik", before[:3, :3], Ts[:, :3, :3])  # noqa: N806
-        cos = np.clip((np.trace(R, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
         ok = (
             (along >= -self.margin_m)
             & (along <= self.distance_m + self.margin_m)
             & (side <= self.side_m)
-            & (np.arccos(cos) <= self.turn_rad)
+            & (_turns(before, Ts) <= self.turn_rad)
         )
         return ok if np.ndim(T) == 3 else bool(ok[0])
+
+
+def _turns(P: np.ndarray, T: np.ndarray) -> np.ndarray:  # noqa: N803
+    """Rotation angles (rad) of poses ``T`` ((B, 4, 4)) from pose ``P`` ((4, 4))."""
+    R = np.einsum("ji,bjk->bik", P[:3, :3], T[:, :3, :3])  # noqa: N806 - R_P^T R
+    cos = np.clip((np.trace(R, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
+    return np.arccos(cos)
 
 
 @dataclass
