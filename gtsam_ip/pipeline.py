@@ -454,6 +454,9 @@ class Pipeline:
                         deferred.update(plan.deferred)
                 for rejected in plan.stationary:
                     self._event(meas, "split_rejected", map=k, **rejected)
+                if cfg.management.stationary_segments_register and not track.map.static:
+                    self._register_stationary(meas, k, plan, classes)
+                    report.maps[k].classes = classes[k].to_dict()
                 if plan.splits:
                     plans[k] = plan
                     continue
@@ -957,6 +960,8 @@ class Pipeline:
             out["depth"] = conf.to_dict()
             uninformed = conf.confirmed is None and cfg.split_uninformed_by_significance
             if not (conf.confirmed or uninformed):
+                if conf.explained_at_map(cfg):
+                    out["explained_at_map"] = True  # (stationary_segments_register)
                 return {"split": False, "test": "depth evidence", **out}
         if cfg.split_confidence > 0:
             cov_map = pose_covariance(track.map, meas, dominant)
@@ -968,6 +973,29 @@ class Pipeline:
                 if x2 < limit:
                     return {"split": False, "test": "significance", **out}
         return {"split": True, **out}
+
+    def _register_stationary(
+        self, meas: FrameMeasurements, k: str, plan: SplitPlan, classes: dict
+    ) -> None:
+        """Map ``k``'s matched segments whose own motion the split's depth test rejected
+        while the map's pose explains their depth (``explained_at_map``) are registered to
+        it, unless another map registered them (``stationary_segments_register``)."""
+        taken = {s for j, c in classes.items() if j != k for s in c.registered}
+        c = classes[k]
+        for rejected in plan.stationary:
+            if not rejected.get("explained_at_map"):
+                continue
+            segs = sorted(
+                s
+                for s in rejected["segments"]
+                if s in c.matched and s not in taken and s not in c.changed
+            )
+            if not segs:
+                continue
+            c.matched.difference_update(segs)
+            c.registered.update(segs)
+            plan.registered = sorted(set(plan.registered) | set(segs))
+            self._event(meas, "stationary_registered", map=k, segments=segs)
 
     def _own_map_segments(
         self,

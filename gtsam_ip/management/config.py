@@ -358,6 +358,20 @@ class ManagementConfig(ConfigSection):
     dense_min_coverage: float = bounded(
         0.5, 0.0, 1.0, doc="... and the map could tell about at least this share of its pixels."
     )
+    stationary_segments_register: bool = bounded(
+        True,
+        doc="A segment an object map matched but did not register (fewer than "
+        "registered_ratio of its matches inliers), whose own motion the split's depth test "
+        "rejected, is registered to the map when no test would have confirmed that motion "
+        "even with the camera held still: its depth at the map's pose agrees on "
+        "dense_registered_fraction of what the map could tell, at least as well as at its "
+        "own motion, and its intensities fit its own motion no better than "
+        "split_confirm_intensity_ratio of the map's (unless another map registered it). "
+        "The map's pose explains its pixels; its other keypoints matched a self-similar "
+        "texture a tile off. (The static map's segments are not: a segment no map holds is "
+        "one of the static map's clusters all the same.) False: it stays matched, held by "
+        "no map (the paper's Algorithm 1).",
+    )
     depth_relocalise: bool = bounded(
         True,
         doc="An object map that neither its keypoints nor the dense step (from rest) track on "

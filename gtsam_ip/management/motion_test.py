@@ -131,6 +131,30 @@ class Confirmation:
     at_group: MotionFit  # ... at its own
     by: str | None = None  # "depth" or "intensity"
 
+    def explained_at_map(self, config: ManagementConfig) -> bool:
+        """Not confirmed, and no test would confirm it even with the camera held still: the
+        map's motion explains the group's depth on at least ``dense_registered_fraction``
+        of it and at least as well as the group's own motion, and the intensity test (the
+        group's own motion fitting within ``split_confirm_intensity_ratio`` of the map's)
+        would not pass either. (A self-similar texture's keypoints matched a tile off: the
+        group's own motion is that tile, which depth cannot see.)"""
+        at_map, at_group = self.at_map, self.at_group
+        gain = at_group.depth.agree_fraction - at_map.depth.agree_fraction
+        ph_map, ph_group = at_map.photometric, at_group.photometric
+        by_intensity = (
+            gain > -config.split_confirm_margin
+            and ph_map is not None
+            and ph_group is not None
+            and ph_group < ph_map  # (not a tie: both fitting perfectly tell nothing)
+            and ph_group <= config.split_confirm_intensity_ratio * ph_map
+        )
+        return (
+            self.confirmed is False
+            and at_map.depth.agree_fraction >= config.dense_registered_fraction
+            and gain <= 0.0
+            and not by_intensity
+        )
+
     def to_dict(self) -> dict:
         def grey(fit: MotionFit):
             return None if fit.photometric is None else round(255 * fit.photometric, 2)

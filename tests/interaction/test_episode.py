@@ -337,3 +337,42 @@ def test_a_pushed_map_is_registered_within_its_push_gate_on_the_next_frame_only(
     # The map registered where the push took its object: centimetres along the push.
     assert along and all(d > 0.02 for d in along.values()), along
     assert cosines and min(cosines) > 0.8, cosines
+
+
+def _revealed_object(register_stationary: bool):
+    base = PipelineConfig()
+    pipeline = dataclasses.replace(
+        base,
+        management=dataclasses.replace(
+            base.management, stationary_segments_register=register_stationary
+        ),
+    )
+    config = InteractionConfig(max_pushes=5)
+    with TabletopEnv(load_scene(SCENES_DIR / "revealed_object.yaml"), seed=1) as env:
+        runner = EpisodeRunner(
+            env, make_policy("singulate", config), pipeline_config=pipeline, config=config, seed=1
+        )
+        return runner.run()
+
+
+def test_a_tiled_box_whose_keypoints_match_a_tile_off_keeps_its_segment():
+    """revealed_object seed 1: the side box (a tiled texture) splits off on its first push;
+    on later frames its keypoints match its map half at its pose and half a tile (2.4 cm)
+    off, so the segment is matched, not registered, and the split's depth test rejects the
+    tile's motion. Registered to the map whose pose explains its depth, the box is pushed
+    as its map and grasped; without, its map holds no segment and the box is pushed as a
+    cluster of the static map again."""
+    result = _revealed_object(register_stationary=True)
+    promoted = {e["map"] for e in result.run.events if e["event"] == "stationary_registered"}
+    side = [i for i in result.interactions if i.object == "side_box"]
+    grasped = [i for i in side if i.kind == "grasp" and i.success]
+    assert grasped and grasped[0].map in promoted
+    assert any(i.kind == "push" and i.hypothesis == grasped[0].map for i in side)
+
+    held = _revealed_object(register_stationary=False)
+    assert not any(e["event"] == "stationary_registered" for e in held.run.events)
+    side = [i for i in held.interactions if i.object == "side_box"]
+    assert not any(i.kind == "grasp" and i.success for i in side)
+    pushed = [i.hypothesis for i in side if i.kind == "push"]
+    # Split off by its first push, then pushed as a cluster of the static map.
+    assert len(pushed) >= 2 and all(":" in h for h in pushed[1:])

@@ -12,8 +12,13 @@ from gtsam_ip.frontend.measurements import FrameMeasurements, PointMeasurements,
 from gtsam_ip.geometry import make_T
 from gtsam_ip.management.classify import classify_frame
 from gtsam_ip.management.config import ManagementConfig
-from gtsam_ip.management.evidence import agreement, compare
-from gtsam_ip.management.motion_test import chi2_threshold, dense_confirmation, motion_chi2
+from gtsam_ip.management.evidence import MotionFit, SegmentEvidence, agreement, compare
+from gtsam_ip.management.motion_test import (
+    Confirmation,
+    chi2_threshold,
+    dense_confirmation,
+    motion_chi2,
+)
 from gtsam_ip.registration.dense import DenseImage
 from gtsam_ip.registration.types import RegistrationResult, SegmentCounts
 from gtsam_ip.types import FETCH_HEAD_CAMERA
@@ -173,6 +178,54 @@ def test_a_plane_slid_along_itself_is_confirmed_by_intensity_only_with_a_still_c
     assert dense_confirmation(*args).confirmed is False
     known = dense_confirmation(*args, camera_known=True)
     assert known.confirmed and known.by == "intensity"
+
+
+def test_a_rejected_group_is_explained_at_the_map_when_no_test_would_confirm_it():
+    rng = np.random.default_rng(0)
+    grey = rng.random((H, W)).astype(np.float32)
+    grey = (grey + np.roll(grey, 1, 1) + np.roll(grey, 1, 0)) / 3  # a texture
+    ref, cur = image(scene((100, 140)), grey), image(scene((180, 220)), grey)
+    meas = measurements(box_labels((180, 220)))
+    shift = 80 * 0.9 / K[0, 0]
+    T_group = make_T(t=(-shift, 0.0, 0.0))  # noqa: N806 - the box's own (true) motion
+    # The box moved: the map's motion explains none of its depth.
+    moved = dense_confirmation(meas, cur, ref, np.eye(4), np.eye(4), T_group, [1], CFG, sigma, 16)
+    assert moved.confirmed and not moved.explained_at_map(CFG)
+    # The group's keypoints claim a motion its depth rejects: the map's pose explains it.
+    wrong = dense_confirmation(meas, cur, ref, np.eye(4), T_group, np.eye(4), [1], CFG, sigma, 16)
+    assert wrong.confirmed is False and wrong.explained_at_map(CFG)
+
+    # ... unless too little of it agrees at the map's pose (dense_registered_fraction).
+    def fit(agree: int) -> MotionFit:
+        return MotionFit(SegmentEvidence(100, agree, 100 - agree, 0), None)
+
+    assert Confirmation(False, fit(90), fit(70)).explained_at_map(CFG)
+    assert not Confirmation(False, fit(80), fit(70)).explained_at_map(CFG)
+    assert not Confirmation(False, fit(90), fit(95)).explained_at_map(CFG)  # its own fits better
+    # A textured wall slid along itself, the camera moving against it (an object's map that
+    # was pushed): depth cannot tell the two motions apart and the moving camera keeps the
+    # intensities from confirming the slide; but they fit it far better than the map's, so
+    # the wall is not explained at the map's pose.
+    wall = np.full((H, W), 1.0, np.float32)
+    whole = measurements(np.zeros((H, W), np.int32))
+    slid, down = make_T(t=(0.036, 0.0, 0.0)), make_T(t=(0.0, 5 / K[1, 1], 0.0))
+    shifted = image(wall, np.vstack([grey[5:], grey[-5:]]))
+    args = (whole, shifted, image(wall, grey), np.eye(4), down @ slid, down, [0], CFG, sigma, 16)
+    fits_its_own = dense_confirmation(*args)
+    assert fits_its_own.confirmed is False
+    assert fits_its_own.at_group.photometric < 0.7 * fits_its_own.at_map.photometric
+    assert not fits_its_own.explained_at_map(CFG)
+    # The same slide on a wall whose intensities cannot tell either (a period of the slide's
+    # length: a tile off): explained at the map's pose.
+    period = 10  # pixels: 3.6 cm at 1 m
+    tiles = np.tile(grey[:, :period], (1, W // period + 1))[:, :W]
+    shifted = image(wall, np.vstack([tiles[5:], tiles[-5:]]))
+    slid = make_T(t=(period / K[0, 0], 0.0, 0.0))
+    args = (whole, shifted, image(wall, tiles), np.eye(4), down @ slid, down, [0], CFG, sigma, 16)
+    a_tile_off = dense_confirmation(*args)
+    assert a_tile_off.confirmed is False and a_tile_off.explained_at_map(CFG)
+    # Uninformed: never.
+    assert not dataclasses.replace(a_tile_off, confirmed=None).explained_at_map(CFG)
 
 
 def test_the_significance_test_weighs_the_difference_against_both_covariances():
