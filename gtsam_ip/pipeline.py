@@ -143,6 +143,8 @@ class Pipeline:
         self._depth_offsets_ns: list[int] = []  # depth stamp minus colour stamp, per frame
         self.priors: dict[str, PosePrior] = {}  # this frame's kinematic priors, by map
         self.kinematics_only: set[str] = set()  # maps tracked on the kinematic prior alone
+        #: A map's depth evidence of this frame, measured on demand (set with the dense step).
+        self._measure_evidence: Callable[[str], MapEvidence | None] | None = None
         self._next_gates: dict[str, MotionGate] = {}  # for the next frame (expect_motion)
         self.gates: dict[str, MotionGate] = {}  # this frame's motion gates, by map
 
@@ -297,6 +299,8 @@ class Pipeline:
     def _step(self, meas: FrameMeasurements, report: FrameReport) -> None:
         cfg = self.config
         self.kinematics_only: set[str] = set()  # maps tracked on the kinematic prior alone
+        #: A map's depth evidence of this frame, measured on demand (set with the dense step).
+        self._measure_evidence: Callable[[str], MapEvidence | None] | None = None
         t = time.perf_counter()
         self.priors = priors = {
             t.id: p
@@ -455,7 +459,7 @@ class Pipeline:
                 for rejected in plan.stationary:
                     self._event(meas, "split_rejected", map=k, **rejected)
                 if cfg.management.stationary_segments_register and not track.map.static:
-                    self._register_stationary(meas, k, plan, classes)
+                    self._register_stationary(meas, k, plan, classes, evidence)
                     report.maps[k].classes = classes[k].to_dict()
                 if plan.splits:
                     plans[k] = plan
@@ -975,27 +979,46 @@ class Pipeline:
         return {"split": True, **out}
 
     def _register_stationary(
-        self, meas: FrameMeasurements, k: str, plan: SplitPlan, classes: dict
+        self,
+        meas: FrameMeasurements,
+        k: str,
+        plan: SplitPlan,
+        classes: dict,
+        evidence: dict[str, MapEvidence],
     ) -> None:
-        """Map ``k``'s matched segments whose own motion the split's depth test rejected
-        while the map's pose explains their depth (``explained_at_map``) are registered to
-        it, unless another map registered them (``stationary_segments_register``)."""
+        """Object map ``k``'s matched segments that stay with it
+        (``stationary_segments_register``): those whose own motion the split's depth test
+        rejected while the map's pose explains their depth (``explained_at_map``), and those
+        with no motion of their own (deferred) whose depth agrees with the map's latest frame
+        at its pose (:meth:`MapEvidence.agrees`, measured here if it was not yet). Not those
+        another map registered. ``evidence`` takes what is measured."""
+        cfg = self.config.management
         taken = {s for j, c in classes.items() if j != k for s in c.registered}
         c = classes[k]
-        for rejected in plan.stationary:
-            if not rejected.get("explained_at_map"):
-                continue
-            segs = sorted(
-                s
-                for s in rejected["segments"]
-                if s in c.matched and s not in taken and s not in c.changed
+
+        def free(segs) -> list[int]:
+            return sorted(
+                s for s in segs if s in c.matched and s not in taken and s not in c.changed
             )
-            if not segs:
-                continue
-            c.matched.difference_update(segs)
-            c.registered.update(segs)
-            plan.registered = sorted(set(plan.registered) | set(segs))
-            self._event(meas, "stationary_registered", map=k, segments=segs)
+
+        found = [
+            s for r in plan.stationary if r.get("explained_at_map") for s in free(r["segments"])
+        ]
+        deferred = free(plan.deferred)
+        if deferred and k not in evidence and self._measure_evidence is not None:
+            ev = self._measure_evidence(k)
+            if ev is not None:
+                evidence[k] = ev
+        ev = evidence.get(k)
+        if ev is not None:
+            found += [s for s in deferred if ev.agrees(s, cfg) and not ev.changed(s, cfg)]
+        if not found:
+            return
+        c.matched.difference_update(found)
+        c.registered.update(found)
+        plan.registered = sorted(set(plan.registered) | set(found))
+        plan.deferred = [s for s in plan.deferred if s not in found]
+        self._event(meas, "stationary_registered", map=k, segments=sorted(found))
 
     def _own_map_segments(
         self,
