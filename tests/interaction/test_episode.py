@@ -376,3 +376,37 @@ def test_a_tiled_box_whose_keypoints_match_a_tile_off_keeps_its_segment():
     pushed = [i.hypothesis for i in side if i.kind == "push"]
     # Split off by its first push, then pushed as a cluster of the static map.
     assert len(pushed) >= 2 and all(":" in h for h in pushed[1:])
+
+
+def test_a_tiled_box_whose_keypoints_find_no_motion_of_their_own_keeps_its_segment():
+    """arm_head_pan seed 1: the tiled box's map, made when its push moved it, matches the
+    box's segment on later frames but registers neither it nor a motion of its own for it
+    (the split defers it). Its depth agrees with the map's latest frame at the map's pose,
+    so the segment is the map's, and the box is pushed on as its map; without, as a cluster
+    of the static map."""
+
+    def tiled_box_pushes(register_stationary: bool) -> list[str]:
+        base = PipelineConfig()
+        pipeline = dataclasses.replace(
+            base,
+            management=dataclasses.replace(
+                base.management, stationary_segments_register=register_stationary
+            ),
+        )
+        config = InteractionConfig(max_pushes=8)
+        with TabletopEnv(load_scene(SCENES_DIR / "arm_head_pan.yaml"), seed=1) as env:
+            policy = make_policy("singulate", config)
+            runner = EpisodeRunner(env, policy, pipeline_config=pipeline, config=config, seed=1)
+            result = runner.run()
+        pushed = [
+            i.hypothesis
+            for i in result.interactions
+            if i.kind == "push" and i.object == "tiled_box"
+        ]
+        first = next(k for k, h in enumerate(pushed) if ":" not in h)  # pushed as its map
+        return pushed[first + 1 :]
+
+    kept = tiled_box_pushes(True)
+    assert kept and all(":" not in h for h in kept)
+    held = tiled_box_pushes(False)
+    assert held and all(":" in h for h in held)
