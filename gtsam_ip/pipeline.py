@@ -299,8 +299,7 @@ class Pipeline:
     def _step(self, meas: FrameMeasurements, report: FrameReport) -> None:
         cfg = self.config
         self.kinematics_only: set[str] = set()  # maps tracked on the kinematic prior alone
-        #: A map's depth evidence of this frame, measured on demand (set with the dense step).
-        self._measure_evidence: Callable[[str], MapEvidence | None] | None = None
+        self._measure_evidence = None  # (this frame's, set with the dense step)
         t = time.perf_counter()
         self.priors = priors = {
             t.id: p
@@ -991,7 +990,7 @@ class Pipeline:
         rejected while the map's pose explains their depth (``explained_at_map``), and those
         with no motion of their own (deferred) whose depth agrees with the map's latest frame
         at its pose (:meth:`MapEvidence.agrees`, measured here if it was not yet). Not those
-        another map registered. ``evidence`` takes what is measured."""
+        another map registered."""
         cfg = self.config.management
         taken = {s for j, c in classes.items() if j != k for s in c.registered}
         c = classes[k]
@@ -1005,11 +1004,9 @@ class Pipeline:
             s for r in plan.stationary if r.get("explained_at_map") for s in free(r["segments"])
         ]
         deferred = free(plan.deferred)
-        if deferred and k not in evidence and self._measure_evidence is not None:
-            ev = self._measure_evidence(k)
-            if ev is not None:
-                evidence[k] = ev
         ev = evidence.get(k)
+        if deferred and ev is None and self._measure_evidence is not None:
+            ev = self._measure_evidence(k)
         if ev is not None:
             found += [s for s in deferred if ev.agrees(s, cfg) and not ev.changed(s, cfg)]
         if not found:
