@@ -339,7 +339,8 @@ def test_a_pushed_map_is_registered_within_its_push_gate_on_the_next_frame_only(
     assert cosines and min(cosines) > 0.8, cosines
 
 
-def _revealed_object(register_stationary: bool):
+def _tiled_episode(scene: str, max_pushes: int, register_stationary: bool):
+    """A singulate episode, seed 1, with ``stationary_segments_register`` as given."""
     base = PipelineConfig()
     pipeline = dataclasses.replace(
         base,
@@ -347,11 +348,10 @@ def _revealed_object(register_stationary: bool):
             base.management, stationary_segments_register=register_stationary
         ),
     )
-    config = InteractionConfig(max_pushes=5)
-    with TabletopEnv(load_scene(SCENES_DIR / "revealed_object.yaml"), seed=1) as env:
-        runner = EpisodeRunner(
-            env, make_policy("singulate", config), pipeline_config=pipeline, config=config, seed=1
-        )
+    config = InteractionConfig(max_pushes=max_pushes)
+    with TabletopEnv(load_scene(SCENES_DIR / f"{scene}.yaml"), seed=1) as env:
+        policy = make_policy("singulate", config)
+        runner = EpisodeRunner(env, policy, pipeline_config=pipeline, config=config, seed=1)
         return runner.run()
 
 
@@ -362,14 +362,14 @@ def test_a_tiled_box_whose_keypoints_match_a_tile_off_keeps_its_segment():
     tile's motion. Registered to the map whose pose explains its depth, the box is pushed
     as its map and grasped; without, its map holds no segment and the box is pushed as a
     cluster of the static map again."""
-    result = _revealed_object(register_stationary=True)
+    result = _tiled_episode("revealed_object", 5, register_stationary=True)
     promoted = {e["map"] for e in result.run.events if e["event"] == "stationary_registered"}
     side = [i for i in result.interactions if i.object == "side_box"]
     grasped = [i for i in side if i.kind == "grasp" and i.success]
     assert grasped and grasped[0].map in promoted
     assert any(i.kind == "push" and i.hypothesis == grasped[0].map for i in side)
 
-    held = _revealed_object(register_stationary=False)
+    held = _tiled_episode("revealed_object", 5, register_stationary=False)
     assert not any(e["event"] == "stationary_registered" for e in held.run.events)
     side = [i for i in held.interactions if i.object == "side_box"]
     assert not any(i.kind == "grasp" and i.success for i in side)
@@ -386,18 +386,7 @@ def test_a_tiled_box_whose_keypoints_find_no_motion_of_their_own_keeps_its_segme
     of the static map."""
 
     def tiled_box_pushes(register_stationary: bool) -> list[str]:
-        base = PipelineConfig()
-        pipeline = dataclasses.replace(
-            base,
-            management=dataclasses.replace(
-                base.management, stationary_segments_register=register_stationary
-            ),
-        )
-        config = InteractionConfig(max_pushes=8)
-        with TabletopEnv(load_scene(SCENES_DIR / "arm_head_pan.yaml"), seed=1) as env:
-            policy = make_policy("singulate", config)
-            runner = EpisodeRunner(env, policy, pipeline_config=pipeline, config=config, seed=1)
-            result = runner.run()
+        result = _tiled_episode("arm_head_pan", 8, register_stationary)
         pushed = [
             i.hypothesis
             for i in result.interactions
