@@ -530,6 +530,25 @@ class Pipeline:
         self._remember_segments(meas, after)
         self._fill_summary(report)
 
+    def _pose_of_frame(
+        self, k: str, regs: dict[str, FrameRegistration], rescued: dict[str, np.ndarray]
+    ) -> np.ndarray | None:
+        """Map ``k``'s ``T_map_cam`` of the frame: the dense step's (or the kinematics') where
+        it tracked the map alone, else the registration's; None without either."""
+        fr = regs.get(k)
+        return rescued.get(k, fr.result.T_map_cam if fr is not None and fr.result.success else None)
+
+    def _model_cam(
+        self, k: str, regs: dict[str, FrameRegistration], rescued: dict[str, np.ndarray]
+    ) -> np.ndarray:
+        """Map ``k``'s model points in the frame's camera at its pose of the frame (none
+        without a pose)."""
+        T_map_cam = self._pose_of_frame(k, regs, rescued)  # noqa: N806
+        p_map, _ = self.maps[k].map.model_points()
+        if T_map_cam is None or not len(p_map):
+            return np.zeros((0, 3))
+        return transform_points(inv_T(T_map_cam), p_map)
+
     def _same_place(
         self,
         a: str,
@@ -540,15 +559,9 @@ class Pipeline:
         """Whether maps ``a`` and ``b``'s models stand in one place at their poses of the
         frame (``duplicate_overlap_m``, ``duplicate_min_overlap``): two maps of one object."""
         cfg = self.config.management
-        clouds = []
-        for k in (a, b):
-            fr = regs.get(k)
-            pose = fr.result.T_map_cam if fr is not None and fr.result.success else None
-            pose = rescued.get(k, pose)
-            points, _ = self.maps[k].map.model_points()
-            if pose is None or not len(points):
-                return False
-            clouds.append(transform_points(inv_T(pose), points))  # the camera frame
+        clouds = [self._model_cam(k, regs, rescued) for k in (a, b)]
+        if not all(len(c) for c in clouds):
+            return False
         small, big = sorted(clouds, key=len)
         d, _ = cKDTree(big).query(small, k=1, distance_upper_bound=cfg.duplicate_overlap_m)
         return bool(np.isfinite(d).mean() >= cfg.duplicate_min_overlap)
@@ -608,7 +621,7 @@ class Pipeline:
         cfg = self.config.management
 
         def measure(k: str) -> MapEvidence | None:
-            T = rescued.get(k, regs[k].result.T_map_cam if regs[k].result.success else None)  # noqa: N806
+            T = self._pose_of_frame(k, regs, rescued)  # noqa: N806
             if T is None:
                 return None
             return self.dense.evidence(meas, img, {k: T}, self.maps, cfg, set(priors)).get(k)
@@ -678,13 +691,7 @@ class Pipeline:
 
         def model_cam(k: str) -> np.ndarray:
             if k not in models:
-                r = regs[k].result
-                T = rescued.get(k, r.T_map_cam if r.success else None)  # noqa: N806
-                p_map, _ = self.maps[k].map.model_points()
-                if T is None or len(p_map) == 0:
-                    models[k] = np.zeros((0, 3))
-                else:
-                    models[k] = transform_points(inv_T(T), p_map)
+                models[k] = self._model_cam(k, regs, rescued)
             return models[k]
 
         matched = np.zeros(len(meas.points), bool)
