@@ -13,6 +13,8 @@ from typing import Any
 
 import numpy as np
 
+from gtsam_ip.geometry import inv_T
+
 
 @dataclass
 class LandmarkView:
@@ -95,9 +97,9 @@ class MotionGate:
 
     @property
     def T_map_cam(self) -> np.ndarray:  # noqa: N802
-        T_cam_map = np.linalg.inv(self.T_map_cam_before)  # noqa: N806
+        T_cam_map = inv_T(np.asarray(self.T_map_cam_before, dtype=float))  # noqa: N806
         T_cam_map[:3, 3] += 0.5 * self.distance_m * np.asarray(self.direction_cam, float)
-        return np.linalg.inv(T_cam_map)
+        return inv_T(T_cam_map)
 
     def admits(self, T: np.ndarray) -> np.ndarray:  # noqa: N803
         """Whether each pose is within the gate (an array for (B, 4, 4), else a bool)."""
