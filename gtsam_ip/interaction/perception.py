@@ -36,6 +36,7 @@ from gtsam_ip.geometry import inv_T, transform_points
 from gtsam_ip.grasping.completion import solid_cloud
 from gtsam_ip.interaction.config import InteractionConfig
 from gtsam_ip.interaction.proposals import object_proposals
+from gtsam_ip.mapping.model import free_space_test
 from gtsam_ip.robot.push import SupportRect
 
 #: Kinds of :class:`Hypothesis`.
@@ -247,44 +248,6 @@ def estimate_scene(
         lost_maps=frozenset(lost),
         new_maps=frozenset(made),
     )
-
-
-def free_space_test(depth: np.ndarray, intrinsics, margin_m: float, window_px: int):
-    """A test of (N, 3) camera-frame points: True where the ``depth`` image ((H, W) metres,
-    NaN invalid) sees through the point, its measured depth beyond it by more than
-    ``margin_m`` at every pixel within ``window_px`` of its projection (a square window;
-    a pixel without depth there keeps the point). Points behind the camera or outside the
-    image are never seen through."""
-    import cv2
-
-    d = np.where(np.isfinite(depth), depth, 0.0).astype(np.float32)
-    if window_px > 0:
-        d = cv2.erode(d, np.ones((2 * window_px + 1,) * 2, np.uint8))  # the window's minimum
-    K = np.array(  # noqa: N806
-        [[intrinsics.fx, 0.0, intrinsics.cx], [0.0, intrinsics.fy, intrinsics.cy], [0, 0, 1]]
-    )
-    dist = None if intrinsics.distortion is None else np.asarray(intrinsics.distortion, float)
-    h, w = d.shape
-
-    def seen_through(p_cam: np.ndarray) -> np.ndarray:
-        p_cam = np.asarray(p_cam, dtype=np.float64).reshape(-1, 3)
-        out = np.zeros(len(p_cam), dtype=bool)
-        front = p_cam[:, 2] > 1e-3
-        if not front.any():
-            return out
-        q = p_cam[front]
-        if dist is None:
-            uv = (q[:, :2] / q[:, 2:3]) @ K[:2, :2].T + K[:2, 2]
-        else:
-            uv = cv2.projectPoints(q, np.zeros(3), np.zeros(3), K, dist)[0].reshape(-1, 2)
-        u, v = np.rint(uv[:, 0]).astype(np.int64), np.rint(uv[:, 1]).astype(np.int64)
-        inside = (u >= 0) & (u < w) & (v >= 0) & (v < h)
-        far = np.zeros(len(q), dtype=bool)
-        far[inside] = d[v[inside], u[inside]] > q[inside, 2] + margin_m
-        out[np.flatnonzero(front)] = far
-        return out
-
-    return seen_through
 
 
 def support_from_map(static_map, T_base_map: np.ndarray, cfg: InteractionConfig):  # noqa: N803

@@ -1,4 +1,4 @@
-"""The scene estimate's free-space test on constructed depth: the camera sees through a point
+"""The free-space test on constructed depth: the camera sees through a point
 in front of the surface it measures, never through one on or behind it, beside a nearer
 surface within the window, where depth is missing, or outside the image."""
 
@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from gtsam_ip.interaction.perception import free_space_test
+from gtsam_ip.mapping.model import free_space_test
 from gtsam_ip.types import Intrinsics
 
 K = Intrinsics(fx=500.0, fy=500.0, cx=320.0, cy=240.0, width=640, height=480)
