@@ -66,6 +66,7 @@ from gtsam_ip.management.splitter import (
     plan_split,
 )
 from gtsam_ip.mapping.config import MapConfig
+from gtsam_ip.mapping.model import free_space_test
 from gtsam_ip.mapping.object_map import ObjectMap
 from gtsam_ip.registration.config import RegistrationConfig
 from gtsam_ip.registration.dense import DenseImage
@@ -525,10 +526,35 @@ class Pipeline:
 
         report.timing_ms["mapping"] = (time.perf_counter() - t) * 1e3
         after = self._after_management(classes, novel, children)
+        if cfg.mapping.carve_models and meas.frame is not None:
+            self._carve_models(meas, after, children)
         if dense_frame is not None:
             self.dense.update_references(meas, dense_frame, after, set(rescued), self.maps)
         self._remember_segments(meas, after)
         self._fill_summary(report)
+
+    def _carve_models(
+        self, meas: FrameMeasurements, after: dict, children: dict[str, list[int]]
+    ) -> None:
+        """Each object map that holds segments of the frame and has its pose drops the
+        model points the frame sees through (``mapping.carve_models``); maps made on the
+        frame wait for the next."""
+        cfg = self.config.mapping
+        seen_through = None
+        for k, c in after.items():
+            track = self.maps[k]
+            if track.map.static or k in children or not c.registered:
+                continue
+            T_map_cam = track.map.frame_pose(meas.frame_index)  # noqa: N806
+            if T_map_cam is None:
+                continue
+            if seen_through is None:
+                seen_through = free_space_test(
+                    meas.frame.depth, meas.intrinsics, cfg.carve_margin_m, cfg.carve_window_px
+                )
+            dropped, total = track.map.carve_model(T_map_cam, seen_through)
+            if dropped:
+                self._event(meas, "model_carved", map=k, dropped=dropped, points=total)
 
     def _pose_of_frame(
         self, k: str, regs: dict[str, FrameRegistration], rescued: dict[str, np.ndarray]

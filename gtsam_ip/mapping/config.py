@@ -133,6 +133,33 @@ class MapConfig(ConfigSection):
     model_voxel_m: float = bounded(
         0.003, 0.0, 1.0, doc="voxel of model_points() and model.ply (m); 0 keeps all"
     )
+    carve_models: bool = bounded(
+        True,
+        doc="After each frame, an object map that holds segments of it drops the points of its "
+        "keyframes' segment clouds that the frame sees through at the map's pose (free "
+        "space: the measured depth lies beyond the point all around, carve_window_px, by "
+        "more than carve_margin_m). A keyframe's cloud holds what the segment held then: a "
+        "neighbour touching the object, which a later push moved away, or the part of a "
+        "cluster a split gave another map by its nearest landmarks. Points the frame cannot "
+        "see (behind the object, out of view, no depth) stay. The static map is not carved.",
+    )
+    carve_margin_m: float = bounded(
+        0.02, 0.0, 1.0, doc="... how far beyond a point the depth must lie (m) ..."
+    )
+    carve_window_px: int = bounded(
+        4,
+        0,
+        50,
+        doc="... in every pixel within this many pixels of its projection (a few mm of pose "
+        "error puts a silhouette's points on the background behind it) ...",
+    )
+    carve_max_fraction: float = bounded(
+        0.5,
+        0.0,
+        1.0,
+        doc="... and a frame that would drop more than this share of a map's points drops "
+        "none (its pose is then the likelier error).",
+    )
     keep_keyframe_images: bool = bounded(
         False,
         doc="keep each keyframe's RGB and masked depth (needed by tsdf_mesh); `run` then also "

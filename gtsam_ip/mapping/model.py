@@ -111,6 +111,43 @@ def free_space_test(depth: np.ndarray, intrinsics, margin_m: float, window_px: i
     return seen_through
 
 
+def carve_keyframes(
+    keyframes: Iterable[Keyframe],
+    poses: Mapping[int, np.ndarray],
+    T_cam_map: np.ndarray,  # noqa: N803
+    seen_through,
+    max_fraction: float,
+) -> tuple[int, int]:
+    """Drop the keyframes' segment-cloud points that a frame sees through.
+
+    ``poses[k]`` is ``T_map_cam`` of keyframe number k, ``T_cam_map`` the frame's camera
+    in the map, ``seen_through`` a :func:`free_space_test` of the frame. When more than
+    ``max_fraction`` of the points would go, nothing is dropped (the pose, not the model,
+    is then the likelier error). Returns ``(dropped, points before)``.
+    """
+    keyframes = list(keyframes)
+    masks: list[dict[int, np.ndarray]] = []
+    dropped = total = 0
+    for kf in keyframes:
+        T_cam_kf = T_cam_map @ poses[kf.number]  # noqa: N806
+        masks.append({})
+        for seg, (p_cam, _) in kf.segment_clouds.items():
+            if not len(p_cam):
+                continue
+            gone = seen_through(transform_points(T_cam_kf, p_cam))
+            total += len(p_cam)
+            if gone.any():
+                masks[-1][seg] = ~gone
+                dropped += int(gone.sum())
+    if not dropped or dropped > max_fraction * total:
+        return 0, total
+    for kf, keep in zip(keyframes, masks, strict=True):
+        for seg, m in keep.items():
+            p_cam, rgb = kf.segment_clouds[seg]
+            kf.segment_clouds[seg] = (p_cam[m], rgb[m])
+    return dropped, total
+
+
 def tsdf_mesh(
     keyframes: Iterable[Keyframe],
     poses: Mapping[int, np.ndarray],

@@ -543,6 +543,18 @@ class ObjectMap:
         voxel = self.config.model_voxel_m if voxel_m is None else float(voxel_m)
         return model_lib.fuse_segment_clouds(self.keyframes, self.keyframe_poses(), voxel)
 
+    def carve_model(self, T_map_cam: np.ndarray, seen_through) -> tuple[int, int]:  # noqa: N803
+        """Drop the model points a frame at ``T_map_cam`` sees through (``seen_through``:
+        :func:`~gtsam_ip.mapping.model.free_space_test` of the frame), unless more than
+        ``config.carve_max_fraction`` of them would go; ``(dropped, points before)``."""
+        return model_lib.carve_keyframes(
+            self.keyframes,
+            self.keyframe_poses(),
+            inv_T(np.asarray(T_map_cam, dtype=float)),
+            seen_through,
+            self.config.carve_max_fraction,
+        )
+
     def tsdf_mesh(
         self, voxel_m: float | None = None, trunc_m: float | None = None
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -153,3 +153,52 @@ def test_tsdf_mesh_undoes_lens_distortion():
     assert len(vertices) > 1000
     off = np.abs(vertices @ n + d)
     assert np.percentile(off, 95) < 0.006, np.percentile(off, 95)
+
+
+def _depth_of(points_cam: np.ndarray, background_m: float) -> np.ndarray:
+    """A depth image of ``points_cam`` (each drawn as a 5 px square, the nearest kept) in
+    front of a wall ``background_m`` away."""
+    depth = np.full((K.height, K.width), background_m, np.float32)
+    z = points_cam[:, 2]
+    u = np.rint(points_cam[:, 0] / z * K.fx + K.cx).astype(int)
+    v = np.rint(points_cam[:, 1] / z * K.fy + K.cy).astype(int)
+    for a, b, d in sorted(zip(u, v, z, strict=True), key=lambda t: -t[2]):
+        depth[max(b - 2, 0) : b + 3, max(a - 2, 0) : a + 3] = d
+    return depth
+
+
+def test_a_carve_drops_the_model_points_a_frame_sees_through_and_keeps_the_rest():
+    from gtsam_ip.mapping.model import free_space_test
+
+    m, cloud, colors = two_keyframe_map(segment_ids=[1])
+    # A neighbour the first keyframe's segment held: a slab 5 cm in front of the box.
+    rng = np.random.default_rng(3)
+    slab = np.c_[rng.uniform(-0.05, 0.05, (60, 2)), np.full(60, 0.85)]
+    kf = m.keyframes[0]
+    p_cam, rgb = kf.segment_clouds[1]
+    kf.segment_clouds[1] = (np.vstack([p_cam, slab]), np.vstack([rgb, colors[:60]]))
+    before = len(m.model_points(0.0)[0])
+    # The frame sees the box where it was and, where the slab stood, the box behind it.
+    depth = _depth_of(cloud, background_m=2.0)
+    dropped, total = m.carve_model(np.eye(4), free_space_test(depth, K, 0.02, 1))
+    assert total == before
+    assert dropped == 60  # the slab, every point of it, and none of the box
+    np.testing.assert_allclose(np.sort(kf.segment_clouds[1][0][:, 2])[0], cloud[:, 2].min())
+    assert len(m.model_points(0.0)[0]) == before - 60
+    # Seen again, nothing more goes.
+    assert m.carve_model(np.eye(4), free_space_test(depth, K, 0.02, 1))[0] == 0
+
+
+def test_a_carve_that_would_drop_too_much_drops_nothing():
+    from gtsam_ip.mapping.model import free_space_test
+
+    m, cloud, _ = two_keyframe_map(MapConfig(carve_max_fraction=0.5), segment_ids=[1])
+    before = len(m.model_points(0.0)[0])
+    # A frame whose pose is 30 cm off (the camera nearer): it sees through the model.
+    depth = _depth_of(cloud, background_m=2.0)
+    far = make_T(np.eye(3), [0.0, 0.0, 0.3])
+    assert m.carve_model(far, free_space_test(depth, K, 0.02, 1)) == (0, before)
+    assert len(m.model_points(0.0)[0]) == before
+    # Allowed to drop everything, it does.
+    m.config = MapConfig(carve_max_fraction=1.0)
+    assert m.carve_model(far, free_space_test(depth, K, 0.02, 1))[0] > 0.9 * before
