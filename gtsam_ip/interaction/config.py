@@ -301,6 +301,15 @@ class InteractionConfig(ConfigSection):
         "split nothing off (the next frame made no map; a keypoint-poor object that moved "
         "less than its size is not told from the table by depth) ...",
     )
+    ineffective_push_weight: float = bounded(
+        1.0,
+        0.0,
+        100.0,
+        doc="... less this for each push of an object map that moved nothing (its centroid "
+        "moved less than moved_m: where its model stands the hand met nothing, or only "
+        "neighbours that held it; cluster_four seed 4 pushed a tin's map 35 times, each "
+        "time from another side of a stale part of its model) ...",
+    )
     neighbour_weight: float = bounded(
         0.5,
         0.0,

@@ -14,7 +14,8 @@ planners accept, so a refused plan is never the end of a decision.
   draws again when the motion is refused, then tries the next hypothesis.
 - ``singulate``: ours. Hypotheses that probably hold several objects first (several object
   proposals, clouds touching other hypotheses, a cluster of the static map that never
-  moved), then the ones that still need a push to count as singulated. For each of a
+  moved), then the ones that still need a push to count as singulated; a map falls back
+  for each of its pushes that moved nothing. For each of a
   hypothesis' object proposals (the part that should move alone; its other proposals are
   obstacles), and for the whole of one with several (they may be one object's parts),
   ``directions`` evenly spaced directions, the hand behind the part at its
@@ -137,6 +138,13 @@ class Memory:
         d = [float(np.linalg.norm(c - h.centroid_base)) for c, _ in self.fruitless]
         k = int(np.argmin(d))
         return self.fruitless[k][1] if d[k] <= cfg.moved_m else 0
+
+    def ineffective_pushes(self, h: Hypothesis) -> int:
+        """The pushes of map ``h`` that moved nothing (0 for a cluster: see
+        :meth:`fruitless_pushes`)."""
+        if h.kind != MAP:
+            return 0
+        return sum(1 for k, _, _ in self.ineffective if k == h.id)
 
     def _note_fruitless(self, scene: SceneEstimate, centroid: np.ndarray, cfg) -> None:
         """The last push, of a cluster at ``centroid``, split nothing off: the cluster
@@ -349,7 +357,8 @@ class SingulatePolicy(Policy):
     def _several_objects(self, h: Hypothesis, scene: SceneEstimate, memory: Memory) -> float:
         """How much pushing ``h`` should come first: more when it probably holds several
         objects (its proposals, touching neighbours, a cluster that never moved), less once
-        it counts as singulated."""
+        it counts as singulated, and less for each of its pushes that split nothing off (a
+        cluster) or moved nothing (a map)."""
         cfg = self.config
         mem = memory.maps.get(h.id)
         moved_as_one = h.kind == MAP and mem is not None and h.keyframes > mem.keyframes_when_seen
@@ -358,6 +367,7 @@ class SingulatePolicy(Policy):
         if h.kind == CLUSTER:
             score += cfg.unmoved_weight  # never moved: part of the whole scene's first map
             score -= cfg.fruitless_push_weight * memory.fruitless_pushes(h, cfg)
+        score -= cfg.ineffective_push_weight * memory.ineffective_pushes(h)
         score += cfg.neighbour_weight * len(scene.neighbours(h.id))
         if h.kind == MAP and mem is not None and not moved_as_one:
             score += cfg.unconfirmed_weight  # it has not moved as one body yet

@@ -2,7 +2,8 @@
 (never moved) comes before a fresh map pushed again for its keyframes; a hypothesis of
 several proposals is pushed whole too (the proposals may be one object's parts), first only
 when each proposal pushed alone is blocked by the others; a map that moved as one body has
-no several-objects urgency left; a map whose grasps are used up comes last."""
+no several-objects urgency left; a map whose grasps are used up comes last, and one whose
+pushes moved nothing falls back."""
 
 from __future__ import annotations
 
@@ -91,3 +92,23 @@ def test_a_map_whose_grasps_are_used_up_is_pushed_last():
     assert policy._several_objects(done, s, memory) == policy._several_objects(other, s, memory) - 3
     d = policy.decide(s, memory, np.random.default_rng(0))
     assert d.pushes[0].hypothesis == "m3"
+
+
+def test_a_map_whose_pushes_moved_nothing_falls_back():
+    policy = make_policy("singulate")
+    stuck = Hypothesis("m2", "m2", MAP, block((0.8, 0.25), seed=1), (1,), keyframes=2)
+    other = Hypothesis("m3", "m3", MAP, block((0.8, -0.25), seed=1), (2,), keyframes=2)
+    # m2 has not moved as one body yet (unconfirmed), m3 has: m2 first.
+    maps = {"m2": MapMemory(1, 2, keyframes_seen=2), "m3": MapMemory(1, 1, keyframes_seen=2)}
+    s = estimate(stuck, other)
+    first = policy.decide(s, Memory(maps=maps), np.random.default_rng(0)).pushes[0]
+    assert first.hypothesis == "m2"
+    # Two pushes of m2, from two sides, moved nothing: m3 first.
+    memory = Memory(maps=maps)
+    for start, angle in (([0.7, 0.25, TABLE_Z], 0.0), ([0.8, 0.4, TABLE_Z], -1.57)):
+        memory.ineffective.append(("m2", np.array(start), angle))
+    assert memory.ineffective_pushes(stuck) == 2 and memory.ineffective_pushes(other) == 0
+    fresh = policy._several_objects(stuck, s, Memory(maps=maps))
+    weight = policy.config.ineffective_push_weight
+    assert policy._several_objects(stuck, s, memory) == fresh - 2 * weight
+    assert policy.decide(s, memory, np.random.default_rng(0)).pushes[0].hypothesis == "m3"
