@@ -141,7 +141,8 @@ class MapConfig(ConfigSection):
         "more than carve_margin_m). A keyframe's cloud holds what the segment held then: a "
         "neighbour touching the object, which a later push moved away, or the part of a "
         "cluster a split gave another map by its nearest landmarks. Points the frame cannot "
-        "see (behind the object, out of view, no depth) stay. The static map is not carved.",
+        "see (behind the object, out of view, no depth) stay. The static map is not carved, "
+        "nor the TSDF mesh (made from the keyframes' images).",
     )
     carve_margin_m: float = bounded(
         0.02, 0.0, 1.0, doc="... how far beyond a point the depth must lie (m) ..."

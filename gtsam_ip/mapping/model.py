@@ -1,4 +1,5 @@
-"""A map's 3D model: the union of its keyframes' segment clouds in the map frame.
+"""A map's 3D model: the union of its keyframes' segment clouds in the map frame, and the
+free-space test that carves from it what a later frame sees through.
 
 method.md: "the 3D reconstruction of a map is the union of its registered segments over all
 its keyframes, expressed in the map frame". The point cloud needs only numpy; the optional
