@@ -138,11 +138,10 @@ class MapConfig(ConfigSection):
         doc="After each frame, an object map that holds segments of it drops the points of its "
         "keyframes' segment clouds that the frame sees through at the map's pose (free "
         "space: the measured depth lies beyond the point all around, carve_window_px, by "
-        "more than carve_margin_m). A keyframe's cloud holds what the segment held then: a "
-        "neighbour touching the object, which a later push moved away, or the part of a "
-        "cluster a split gave another map by its nearest landmarks. Points the frame cannot "
-        "see (behind the object, out of view, no depth) stay. The static map is not carved, "
-        "nor the TSDF mesh (made from the keyframes' images).",
+        "more than carve_margin_m). A keyframe's cloud holds what the segment held then, a "
+        "neighbour touching the object included, which a later push moved away. Points the "
+        "frame cannot see (behind the object, out of view, no depth) stay. The static map "
+        "is not carved, nor the TSDF mesh (made from the keyframes' images).",
     )
     carve_margin_m: float = bounded(
         0.02, 0.0, 1.0, doc="... how far beyond a point the depth must lie (m) ..."
