@@ -239,17 +239,18 @@ class AntipodalGrasps(GraspDetector):
             thetas = np.zeros(1)
         found: list[GraspCandidate] = []
         stats: dict[str, int] = {}
+        hands = _Hands(thetas, support, gripper, gripper.corners(), cfg, stats)
         for i in picks:
-            # Only the points a hand at this sample can reach matter to it.
-            near = np.asarray(tree.query_ball_point(cloud[i], reach), dtype=np.int64)
-            local, local_n = cloud[near], normals[near]
-            obs = near_obstacles
-            if obs is not None and len(obs):
-                obs = obs[np.linalg.norm(obs - cloud[i], axis=1) <= reach]
+            # Only the points a hand at this sample can reach matter to it (as offsets from
+            # the sample).
+            d = cloud - cloud[i]
+            near = np.einsum("ij,ij->i", d, d) <= reach * reach
+            obs = None
+            if near_obstacles is not None and len(near_obstacles):
+                obs = near_obstacles - cloud[i]
+                obs = obs[np.linalg.norm(obs, axis=1) <= reach]
             for n, axis in _frames(i, cloud, normals, tree, principal, cfg):
-                found += _evaluate(
-                    cloud[i], n, axis, thetas, local, local_n, obs, support, gripper, cfg, stats
-                )
+                found += _evaluate(cloud[i], n, axis, (d, near, normals), obs, hands)
         if accept is not None:  # before the cut to max_candidates (GraspDetector.propose)
             accepted = [c for c in found if accept(c)]
             stats["not accepted"] = len(found) - len(accepted)
@@ -325,41 +326,76 @@ def _frames(i, cloud, normals, tree, principal, cfg):
     return out
 
 
-def _evaluate(p, n, axis, thetas, cloud, normals, obstacles, support, g, cfg, stats=None):
+@dataclass(frozen=True)
+class _Hands:
+    """What every sample's hands share: the rotations about the axis, the support, the
+    jaw and its corners (:meth:`GripperGeometry.corners`), the settings, and the counts of
+    why hands were dropped (filled in)."""
+
+    thetas: np.ndarray
+    support: SupportRect
+    gripper: GripperGeometry
+    corners: np.ndarray
+    config: GraspConfig
+    stats: dict[str, int]
+
+
+def _evaluate(p, n, axis, local, do, hands: _Hands) -> list[GraspCandidate]:
     """Candidates at sample ``p`` with normal ``n`` and curvature axis ``axis`` for each hand
-    rotation ``thetas`` about the axis (module docstring, steps 3-4), all rotations at once."""
-    b = np.cross(n, axis)
+    rotation about the axis (module docstring, steps 3-4), all rotations at once.
+    ``local`` is ``(d, near, normals)``: the cloud's points as offsets from ``p``, which of
+    them a hand at ``p`` can reach, and their normals; ``do`` the obstacles' points within
+    reach as offsets (None without obstacles)."""
+    d, near, normals = local
+    thetas, support, g, cfg, stats = (
+        hands.thetas,
+        hands.support,
+        hands.gripper,
+        hands.config,
+        hands.stats,
+    )
+    b = _cross(n, axis)
     half_gap = g.max_opening / 2
     m = cfg.collision_margin_m
     cone = math.cos(math.atan(cfg.friction))
     up = support.normal
     xs = -np.cos(thetas)[:, None] * n + np.sin(thetas)[:, None] * b  # (T, 3) approaches
     keep = xs @ up <= cfg.max_approach_elevation
-    if stats is not None and not keep.all():
+    if not keep.all():
         stats["approach from below"] = stats.get("approach from below", 0) + int((~keep).sum())
     xs = xs[keep]
     if not len(xs):
         return []
-    ys = np.cross(axis, xs)
-    Rs = np.stack([xs, ys, np.broadcast_to(axis, xs.shape)], axis=2)  # noqa: N806 (T, 3, 3)
-    q = _in_hands(cloud - p, Rs)  # (T, N, 3) hand axes
-    s = _advance(q, g, m)
-    qo = None
-    if obstacles is not None and len(obstacles):
-        qo = _in_hands(obstacles - p, Rs)
-        s = np.minimum(s, _advance(qo, g, m))
-    corners = g.corners()
+    ys = _cross(axis, xs)  # the closing directions; the hands' z is the axis
+    # Every rotation turns the hand about the same axis, its z: a point's height along it
+    # is the same in every hand, and one farther along it than the fingers and the palm
+    # reach touches none of them. Only the slab of points the hand can touch is transformed
+    # (a third or less of an object's cloud).
+    slab = max(g.finger_height / 2, g.palm_half_height) + m
+    z = d @ axis
+    within = np.flatnonzero(near & (np.abs(z) <= slab))
+    d, z, normals = d.take(within, axis=0), z.take(within), normals.take(within, axis=0)
+    x, y = _in_hands(d, xs, ys)  # (T, N) each
+    az = np.abs(z)
+    s = _advance(x, np.abs(y), az, g, m)
+    xo = yo = azo = None
+    if do is not None and len(do):
+        zo = do @ axis
+        near_o = np.abs(zo) <= slab
+        if near_o.any():
+            xo, yo = _in_hands(do[near_o], xs, ys)
+            yo, azo = np.abs(yo), np.abs(zo[near_o])
+            s = np.minimum(s, _advance(xo, yo, azo, g, m))
     # The closing region of every rotation at once; only those that hold enough go on.
     sc = np.where(np.isfinite(s), s, -np.inf)[:, None]
     closing = (
-        (q[..., 0] >= sc - g.finger_length)
-        & (q[..., 0] <= sc)
-        & (np.abs(q[..., 1]) < half_gap - m)
-        & (np.abs(q[..., 2]) <= g.finger_height / 2)
+        (x >= sc - g.finger_length)
+        & (x <= sc)
+        & (np.abs(y) < half_gap - m)
+        & (az <= g.finger_height / 2)[None, :]
     )
     counts = closing.sum(axis=1)
     out = []
-    stats = {} if stats is None else stats
 
     def drop(why: str) -> None:
         stats[why] = stats.get(why, 0) + 1
@@ -368,25 +404,25 @@ def _evaluate(p, n, axis, thetas, cloud, normals, obstacles, support, g, cfg, st
         if not np.isfinite(s[t]) or counts[t] < cfg.min_closing_points:
             drop("closing region empty")
             continue
-        st, qt, inside = float(s[t]), q[t], closing[t]
+        st, inside = float(s[t]), closing[t]
         count = int(counts[t])
-        if st - qt[inside, 0].min() < cfg.min_bite_m:
+        if st - x[t, inside].min() < cfg.min_bite_m:
             drop("bite")
             continue
-        if qo is not None and np.any(
-            (qo[t, :, 0] >= st - g.finger_length)
-            & (qo[t, :, 0] <= st)
-            & (np.abs(qo[t, :, 1]) < half_gap)
-            & (np.abs(qo[t, :, 2]) <= g.finger_height / 2)
+        if xo is not None and np.any(
+            (xo[t] >= st - g.finger_length)
+            & (xo[t] <= st)
+            & (yo[t] < half_gap)
+            & (azo <= g.finger_height / 2)
         ):
             drop("another object between the fingers")
             continue
-        R = Rs[t]  # noqa: N806 - base <- hand axes
+        R = np.stack([xs[t], ys[t], axis], axis=1)  # noqa: N806 - base <- hand axes
         origin = p + R[:, 0] * (st - g.fingertip_x)  # the hand frame's origin (gripper_link)
-        if np.min(support.heights(origin + corners @ R.T)) < cfg.support_clearance_m:
+        if np.min(support.heights(origin + hands.corners @ R.T)) < cfg.support_clearance_m:
             drop("the hand below the support")
             continue
-        yc = qt[inside, 1]
+        yc = y[t, inside]
         n_in = normals[inside]
         ny = n_in @ R[:, 1]
         lo, hi = yc.min(), yc.max()
@@ -422,27 +458,35 @@ def _evaluate(p, n, axis, thetas, cloud, normals, obstacles, support, g, cfg, st
     return out
 
 
-def _in_hands(d: np.ndarray, Rs: np.ndarray) -> np.ndarray:  # noqa: N803
-    """(T, N, 3): the offsets ``d`` (N, 3) in each hand's axes ``Rs`` (T, 3, 3), one product."""
-    t = len(Rs)
-    return (d @ Rs.transpose(1, 0, 2).reshape(3, 3 * t)).reshape(len(d), t, 3).transpose(1, 0, 2)
+def _in_hands(d: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The offsets ``d`` (N, 3) along each hand's approach ``xs`` and closing direction
+    ``ys`` (T, 3 each): two (T, N) arrays, one product each."""
+    return xs @ d.T, ys @ d.T
 
 
-def _advance(q: np.ndarray, g: GripperGeometry, m: float) -> np.ndarray:
+def _advance(x: np.ndarray, ay: np.ndarray, az: np.ndarray, g: GripperGeometry, m: float):
     """Per hand rotation, how far (along the approach, from the sample) the fingertips can
-    come before a finger or the palm meets one of the points ``q`` ((T, N, 3) hand axes,
-    relative to the sample); inf where nothing is in the way."""
-    ay, az = np.abs(q[..., 1]), np.abs(q[..., 2])
+    come before a finger or the palm meets one of the points: ``x`` and ``ay`` (T, N) their
+    position along each hand's approach and distance from its closing plane, ``az`` (N,)
+    their distance from the fingers' mid-plane (the same in every hand); inf where nothing
+    is in the way."""
     band = (
         (ay >= g.max_opening / 2 - m)
         & (ay <= g.max_opening / 2 + g.finger_width + m)
-        & (az <= g.finger_height / 2 + m)
+        & (az <= g.finger_height / 2 + m)[None, :]
     )
-    palm = (ay <= g.palm_half_width + m) & (az <= g.palm_half_height + m)
-    x = q[..., 0]
-    s_finger = np.where(band, x, np.inf).min(axis=1) - m
-    s_palm = np.where(palm, x, np.inf).min(axis=1) + g.finger_length - m
+    palm = (ay <= g.palm_half_width + m) & (az <= g.palm_half_height + m)[None, :]
+    s_finger = np.min(x, axis=1, where=band, initial=np.inf) - m
+    s_palm = np.min(x, axis=1, where=palm, initial=np.inf) + g.finger_length - m
     return np.minimum(s_finger, s_palm)
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.cross`` of 3-vectors (either may be (T, 3)), without its overhead on small
+    arrays (it was a tenth of a proposal's time)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
 
 
 def _suppress(cands: list[GraspCandidate], cfg: GraspConfig) -> list[GraspCandidate]:

@@ -1,0 +1,192 @@
+#!/usr/bin/env python3
+"""Benchmark: the antipodal grasp proposals' time on the models of closed-loop episodes.
+
+    python tools/bench_grasps.py [--scenes a b ...] [--seed S] [--repeats R]
+                                 [--against REV] [--json]
+
+Each scene's episode is played once with the ``singulate`` policy (seeded; pushes and grasps
+as ``gtsam-ip simulate`` makes them), and every grasp proposal the loop asks for is kept: the
+map's model (mirror-completed, as the loop proposes on it), the support, the gripper, the
+other maps' clouds and the arm's-side test. Then each proposal is timed again, the best of
+``--repeats`` calls, by the detector of this checkout and, with ``--against REV``, by the
+detector module (``gtsam_ip/grasping/antipodal.py``) of git revision REV, loaded beside it
+and called on the same inputs in turn (so both see the machine alike). Prints per proposal
+the points in, the candidates out and both times, then the median and mean and the ratio of
+the totals, and whether the two give the same candidates (poses and scores to 1e-12).
+Nothing is asserted; results belong in docs/benchmarks.md with this command.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+
+REPO = Path(__file__).resolve().parent.parent
+DEFAULT_SCENES = ("cans_and_box", "three_objects", "plain_mug")
+
+
+def _module_at(rev: str):
+    """The detector module as it was at git revision ``rev``."""
+    src = subprocess.run(
+        ["git", "-C", str(REPO), "show", f"{rev}:gtsam_ip/grasping/antipodal.py"],
+        capture_output=True,
+        text=True,
+    )
+    if src.returncode != 0:
+        raise SystemExit(f"bench_grasps: cannot read the detector at {rev}: {src.stderr.strip()}")
+    path = Path(tempfile.mkdtemp(prefix="bench_grasps_")) / "antipodal_at_rev.py"
+    path.write_text(src.stdout)
+    spec = importlib.util.spec_from_file_location("antipodal_at_rev", path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses look their module up
+    spec.loader.exec_module(module)
+    return module
+
+
+def _record(scene_name: str, seed: int) -> list[dict]:
+    """Every grasp proposal's inputs in one seeded singulate episode of ``scene_name``."""
+    from gtsam_ip.grasping.antipodal import AntipodalGrasps
+    from gtsam_ip.grasping.base import GraspDetector
+    from gtsam_ip.interaction.config import InteractionConfig
+    from gtsam_ip.interaction.env import TabletopEnv
+    from gtsam_ip.interaction.episode import EpisodeRunner
+    from gtsam_ip.interaction.policies import make_policy
+    from gtsam_ip.paths import SCENES_DIR
+    from gtsam_ip.sim.scene import load_scene
+
+    calls: list[dict] = []
+
+    class Recording(GraspDetector):
+        name = "recording"
+
+        def __init__(self):
+            self.inner = AntipodalGrasps()
+
+        def propose(self, points, support, gripper, obstacle_points=None, seed=0, accept=None):
+            calls.append(
+                dict(
+                    points=np.array(points),
+                    support=support,
+                    gripper=gripper,
+                    obstacles=None if obstacle_points is None else np.array(obstacle_points),
+                    seed=seed,
+                    accept=accept,
+                )
+            )
+            return self.inner.propose(points, support, gripper, obstacle_points, seed, accept)
+
+    cfg = InteractionConfig()
+    with TabletopEnv(load_scene(SCENES_DIR / f"{scene_name}.yaml"), seed=seed) as env:
+        runner = EpisodeRunner(
+            env, make_policy("singulate", cfg), config=cfg, detector=Recording(), seed=seed
+        )
+        runner.run(scene_name)
+    for c in calls:
+        c["scene"] = scene_name
+    return calls
+
+
+def _time(detector, c: dict, repeats: int):
+    best, out = float("inf"), None
+    for _ in range(repeats):
+        t = time.perf_counter()
+        out = detector.propose(
+            c["points"], c["support"], c["gripper"], c["obstacles"], c["seed"], c["accept"]
+        )
+        best = min(best, time.perf_counter() - t)
+    return best * 1e3, out
+
+
+def _same(a, b) -> bool:
+    return len(a) == len(b) and all(
+        np.allclose(x.T_base_hand, y.T_base_hand, rtol=0, atol=1e-12)
+        and abs(x.score - y.score) <= 1e-12
+        for x, y in zip(a, b, strict=True)
+    )
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--scenes", nargs="+", default=list(DEFAULT_SCENES))
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--repeats", type=int, default=3, help="calls per proposal; the best counts")
+    ap.add_argument("--against", metavar="REV", help="also time the detector of this revision")
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args()
+
+    sys.path.insert(0, str(REPO))
+    from gtsam_ip.grasping import antipodal
+
+    other = _module_at(args.against) if args.against else None
+    calls = [c for s in args.scenes for c in _record(s, args.seed)]
+    if not calls:
+        print("bench_grasps: the episodes asked for no grasp proposal", file=sys.stderr)
+        return 1
+    here = antipodal.AntipodalGrasps()
+    there = other.AntipodalGrasps() if other else None
+    rows = []
+    for c in calls:
+        row = {"scene": c["scene"], "points": len(c["points"])}
+        # In turn, proposal by proposal: both codes see the machine alike.
+        if there is not None:
+            row["ms_against"], out_against = _time(there, c, args.repeats)
+        row["ms"], out = _time(here, c, args.repeats)
+        row["candidates"] = len(out)
+        if there is not None:
+            row["same"] = _same(out, out_against)
+        rows.append(row)
+
+    ms = np.array([r["ms"] for r in rows])
+    summary = {
+        "proposals": len(rows),
+        "median_ms": round(float(np.median(ms)), 1),
+        "mean_ms": round(float(ms.mean()), 1),
+    }
+    if there is not None:
+        ms_a = np.array([r["ms_against"] for r in rows])
+        summary.update(
+            against=args.against,
+            median_ms_against=round(float(np.median(ms_a)), 1),
+            mean_ms_against=round(float(ms_a.mean()), 1),
+            ratio=round(float(ms.sum() / ms_a.sum()), 3),
+            same_candidates=sum(r["same"] for r in rows),
+        )
+    if args.json:
+        print(json.dumps({"summary": summary, "rows": rows}))
+        return 0
+    head = f"{'scene':<16} {'points':>7} {'cands':>6} {'ms':>8}"
+    if there is not None:
+        head += f" {'ms ' + args.against[:10]:>14} {'same':>5}"
+    print(head)
+    for r in rows:
+        line = f"{r['scene']:<16} {r['points']:>7} {r['candidates']:>6} {r['ms']:>8.1f}"
+        if there is not None:
+            line += f" {r['ms_against']:>14.1f} {str(r['same']):>5}"
+        print(line)
+    print(
+        f"{summary['proposals']} proposals: median {summary['median_ms']} ms, "
+        f"mean {summary['mean_ms']} ms"
+    )
+    if there is not None:
+        print(
+            f"at {args.against}: median {summary['median_ms_against']} ms, mean "
+            f"{summary['mean_ms_against']} ms; ratio of the totals (this / {args.against}) "
+            f"{summary['ratio']}; the same candidates in {summary['same_candidates']} of "
+            f"{summary['proposals']}"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
