@@ -554,9 +554,16 @@ def _free_distance(
     cfg: InteractionConfig,
 ) -> float:
     """How far the points ``moving`` (plane coordinates) can travel along ``d`` before they
-    come within ``neighbour_clearance_m`` of a point of ``others`` in their path (across
-    ``d``, within their span less ``shear_tolerance_m``: a neighbour side by side is slid
-    past, not run into), or before one leaves the support (its workspace margin)."""
+    come within ``neighbour_clearance_m`` of a point of ``others`` in their path, or before
+    one leaves the support (its workspace margin).
+
+    In the path means across ``d`` within the moving points' span less
+    ``shear_tolerance_m`` (a neighbour side by side is slid past), and more than a cell
+    (``footprint_cell_m``) ahead of the moving points' back in its own lane (lanes a cell
+    wide across ``d``, each with the moving points' back and front in it and its two
+    neighbours): it is met when the lane's front reaches it. A neighbour touching the part's
+    back is left behind by the push, even where the two footprints overlap by a cell (models
+    are not exact; the footprints are on that grid); one deeper in is in the way."""
     from gtsam_ip.robot.config import DEFAULT_PUSH_CONFIG
 
     margin = DEFAULT_PUSH_CONFIG.workspace_margin_m
@@ -567,13 +574,27 @@ def _free_distance(
         return edge
     side = np.array([-d[1], d[0]])
     across = moving @ side
-    clear, tol = cfg.neighbour_clearance_m, cfg.shear_tolerance_m
+    clear, tol, cell = cfg.neighbour_clearance_m, cfg.shear_tolerance_m, cfg.footprint_cell_m
     o_across, o_along = others @ side, others @ d
     path = (o_across > across.min() + tol) & (o_across < across.max() - tol)
     path &= o_along > along.min()
     if not path.any():
         return edge
-    return float(min(edge, max(0.0, o_along[path].min() - along.max() - clear)))
+    o_across, o_along = o_across[path], o_along[path]
+    # The moving points' back and front per lane, a lane's with its two neighbours'.
+    lane = np.floor((across - across.min()) / cell).astype(np.int64) + 1
+    n = int(lane.max()) + 2
+    backs, fronts = np.full(n, np.inf), np.full(n, -np.inf)
+    np.minimum.at(backs, lane, along)
+    np.maximum.at(fronts, lane, along)
+    backs[1:-1] = np.minimum(np.minimum(backs[:-2], backs[1:-1]), backs[2:])
+    fronts[1:-1] = np.maximum(np.maximum(fronts[:-2], fronts[1:-1]), fronts[2:])
+    o_lane = np.clip(np.floor((o_across - across.min()) / cell).astype(np.int64) + 1, 0, n - 1)
+    back, ahead = backs[o_lane], fronts[o_lane]
+    met = np.isfinite(ahead) & (o_along > back + cell + 1e-9)
+    if not met.any():
+        return edge
+    return float(min(edge, max(0.0, float(np.min(o_along[met] - ahead[met])) - clear)))
 
 
 def _footprint(xy: np.ndarray, cell: float) -> np.ndarray:

@@ -11,7 +11,13 @@ import numpy as np
 
 from gtsam_ip.interaction.config import InteractionConfig
 from gtsam_ip.interaction.perception import CLUSTER, MAP, Hypothesis, SceneEstimate
-from gtsam_ip.interaction.policies import MapMemory, Memory, make_policy
+from gtsam_ip.interaction.policies import (
+    MapMemory,
+    Memory,
+    _footprint,
+    _free_distance,
+    make_policy,
+)
 from gtsam_ip.robot.push import SupportRect
 
 TABLE_Z = 0.75
@@ -112,3 +118,27 @@ def test_a_map_whose_pushes_moved_nothing_falls_back():
     weight = policy.config.ineffective_push_weight
     assert policy._several_objects(stuck, s, memory) == fresh - 2 * weight
     assert policy.decide(s, memory, np.random.default_rng(0)).pushes[0].hypothesis == "m3"
+
+
+def test_a_neighbour_touching_the_back_of_a_part_is_left_behind_not_in_its_path():
+    # A box turned 45 degrees, its corner 12 mm into the face of a long box beside it (models
+    # are not exact): pushed away from it, the part has the table ahead; pushed into it, none.
+    cfg = InteractionConfig()
+    rect = support()
+    rng = np.random.default_rng(0)
+    long_box = block((0.8, 0.0), (0.14, 0.07, 0.18), seed=5)
+    u = rng.uniform(-0.04, 0.04, (400, 2))
+    turn = np.array([[1, -1], [1, 1]]) / np.sqrt(2)
+    half_diagonal = 0.04 * np.sqrt(2)
+    turned = (u @ turn.T) + [0.8, 0.035 + half_diagonal - 0.012]
+    turned = np.column_stack([turned, np.full(len(turned), TABLE_Z + 0.05)])
+
+    def plane(points):
+        return _footprint(rect.to_plane(points), cfg.footprint_cell_m)
+
+    part, others = plane(turned), plane(long_box)
+    away, into = np.array([0.0, 1.0]), np.array([0.0, -1.0])
+    edge = _free_distance(part, np.zeros((0, 2)), away, rect, cfg)
+    assert edge > 0.2
+    assert _free_distance(part, others, away, rect, cfg) == edge
+    assert _free_distance(part, others, into, rect, cfg) == 0.0
