@@ -1,7 +1,8 @@
 """Grasp proposals on constructed clouds: the Fetch's jaw from its URDF, antipodal grasps
 across a box's faces and none through the table, none where the cloud has a hole, the
 mirror completion of a one-sided view, determinism; stray points off a can removed, a
-sparsely seen face kept; the caller's test applied before the cut to the best candidates."""
+sparsely seen face kept; the caller's test applied before the cut to the best candidates;
+no jaw meeting a neighbour's cloud."""
 
 from __future__ import annotations
 
@@ -253,3 +254,38 @@ def test_candidates_closing_on_too_little_of_the_model_are_dropped(gripper):
     threshold = GraspConfig().min_closing_points
     assert any(c.points < threshold for c in loose)
     assert kept and all(c.points >= threshold for c in kept)
+
+
+def test_no_jaw_meets_a_neighbour_and_one_far_above_changes_nothing(gripper):
+    # A box with a taller box 2.5 cm beside it: no candidate's open fingers or palm come
+    # within the collision margin of the neighbour, and none holds it between the fingers. A
+    # cloud far above them, beyond the jaw's reach, changes none of the candidates.
+    support = table()
+    cloud = box_cloud((0.8, 0.0), (0.06, 0.06, 0.1))
+    neighbour = box_cloud((0.8, 0.085), (0.06, 0.06, 0.16))
+    cfg = GraspConfig()
+    cands = AntipodalGrasps(cfg).propose(cloud, support, gripper, neighbour)
+    assert cands
+    bare = AntipodalGrasps(cfg).propose(cloud, support, gripper)
+    assert len(bare) > len(cands) or any(
+        not np.allclose(a.T_base_hand, b.T_base_hand) for a, b in zip(bare, cands, strict=False)
+    )
+    m = cfg.collision_margin_m
+    for c in cands:
+        T = c.T_base_hand
+        q = (neighbour - T[:3, 3]) @ T[:3, :3]  # hand frame
+        for centre, half in gripper.boxes():
+            assert not np.any(np.all(np.abs(q - centre) <= half + m - 1e-6, axis=1)), c.summary()
+        # Between the fingers: none of the neighbour.
+        gap = (
+            (q[:, 0] >= gripper.finger_base_x)
+            & (q[:, 0] <= gripper.fingertip_x)
+            & (np.abs(q[:, 1]) < gripper.max_opening / 2)
+            & (np.abs(q[:, 2]) <= gripper.finger_height / 2)
+        )
+        assert not gap.any(), c.summary()
+    far = box_cloud((0.8, 0.0), (0.3, 0.3, 0.01)) + [0.0, 0.0, 0.6]
+    above = AntipodalGrasps(cfg).propose(cloud, support, gripper, np.vstack([neighbour, far]))
+    assert len(above) == len(cands)
+    for a, b in zip(above, cands, strict=True):
+        assert np.allclose(a.T_base_hand, b.T_base_hand) and a.score == pytest.approx(b.score)
