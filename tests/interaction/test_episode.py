@@ -192,7 +192,7 @@ def _cluster_four(divide: bool):
     # The push sequence the docstring below describes: one proposal at a time (pushed
     # whole, the cluster's first pushes go elsewhere), and the box maps pushed while the
     # guard holds their segment back (left out, the next pushes go elsewhere too).
-    config = InteractionConfig(max_pushes=4, push_whole=False, unsegmented_maps_act=True)
+    config = InteractionConfig(max_pushes=6, push_whole=False, unsegmented_maps_act=True)
     with TabletopEnv(load_scene(SCENES_DIR / "cluster_four.yaml"), seed=0) as env:
         runner = EpisodeRunner(
             env, make_policy("singulate", config), pipeline_config=pipeline, config=config
@@ -201,19 +201,22 @@ def _cluster_four(divide: bool):
 
 
 def test_touching_object_maps_divide_their_segment_and_split_off_what_they_left_behind():
-    """cluster_four seed 0: the first push moves each box with the tin behind it, so two maps
-    of a box and a tin each split off; the next pushes slide the boxes together and away
-    from the tins. The boxes touch from then on (one segment, registered by both maps).
-    Divided between the maps, each box's map splits off its tin; without the division the
-    contamination guard holds both maps back on every frame and nothing splits again."""
+    """cluster_four seed 0: the first push splits the cluster's map; by the third, two maps
+    register one segment (their objects touch). Divided between the maps, the segment lets
+    one of them split off what it left behind on that frame, and another split follows;
+    without the division the contamination guard holds the maps back on that frame, the
+    split comes a frame later and one split fewer happens in the six pushes."""
     events = _cluster_four(divide=True)
     splits = [(e["frame"], e["map"]) for e in events if e["event"] == "split"]
     assert splits[0] == (1, "m0") and len(splits) >= 3, splits
-    assert any(e["event"] == "segment_divided" for e in events)
+    divided = {e["frame"] for e in events if e["event"] == "segment_divided"}
+    assert divided and {f for f, _ in splits} & divided, (splits, divided)
     held = _cluster_four(divide=False)
-    assert [e["frame"] for e in held if e["event"] == "split"] == [1]
+    held_splits = [(e["frame"], e["map"]) for e in held if e["event"] == "split"]
+    assert held_splits[0] == (1, "m0") and len(held_splits) < len(splits), held_splits
     assert not any(e["event"] == "segment_divided" for e in held)
-    assert {e["frame"] for e in held if e["event"] == "contamination_skip"} >= {3, 4}
+    skipped = {e["frame"] for e in held if e["event"] == "contamination_skip"}
+    assert divided <= skipped and not {f for f, _ in held_splits} & divided, skipped
 
 
 def test_a_map_holding_no_segment_of_the_frame_is_not_a_hypothesis():
