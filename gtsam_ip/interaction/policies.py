@@ -121,6 +121,9 @@ class Memory:
     pushes: int = 0
     #: Hand start positions (base frame) and push angles the planner found out of reach.
     unreachable: list[tuple[np.ndarray, float]] = field(default_factory=list)
+    _unreachable_spots: np.ndarray | None = field(
+        default=None, init=False, repr=False, compare=False
+    )
 
     #: Pushes that moved nothing: (what was pushed, :func:`_lasting_key`; hand start, angle).
     ineffective: list[tuple[str, np.ndarray, float]] = field(default_factory=list)
@@ -166,8 +169,11 @@ class Memory:
         """Whether a push from ``start_base`` at ``angle`` is like one found out of reach."""
         if not self.unreachable:
             return False
-        # The hand starts near this one first, all at once (clutter leaves many refusals).
-        spots = np.array([spot for spot, _ in self.unreachable])
+        # The hand starts near this one first, all at once (clutter leaves many refusals);
+        # the starts as one array, made again only when a refusal was added.
+        if self._unreachable_spots is None or len(self._unreachable_spots) != len(self.unreachable):
+            self._unreachable_spots = np.array([spot for spot, _ in self.unreachable])
+        spots = self._unreachable_spots
         d = spots - start_base
         # (a hair wider than the radius: _alike's own test decides)
         near = np.flatnonzero(np.sqrt((d * d).sum(axis=1)) < cfg.unreachable_radius_m * 1.001)
@@ -428,11 +434,13 @@ class SingulatePolicy(Policy):
                 d = np.array([math.cos(a), math.sin(a)])
                 side = np.array([-d[1], d[0]])
                 along, across = xy @ d, xy @ side
+                rest_along, rest_across = rest_xy @ d, rest_xy @ side  # for every lane below
                 free = _free_distance(xy, rest_xy, d, support, cfg)
                 blocked = free < cfg.min_push_distance_m
                 distance = cfg.push_distance_m if blocked else min(cfg.push_distance_m, free)
                 back, front = float(along.min()), float(along.max())
                 mid = float(np.median(across))
+                centre_along = float(np.median(along))
                 gap = _end_gap(xy, rest_tree, d * distance)
                 # Where across the part the hand pushes: its middle, or a little to either
                 # side (away from a tall neighbour the wrist would sweep).
@@ -446,8 +454,10 @@ class SingulatePolicy(Policy):
                         continue
                     start = d * (back - cfg.hand_length_m / 2) + side * u
                     start_base = support.from_plane(start)
-                    start_free = _hand_fits(rest_xy, back, u, d, side, cfg)
-                    corridor = _corridor_clear(rest_xy, back, front + distance, u, d, side, cfg)
+                    start_free = _hand_fits(rest_along, rest_across, back, u, cfg)
+                    corridor = _corridor_clear(
+                        rest_along, rest_across, back, front + distance, u, cfg
+                    )
                     score = priority
                     score += (
                         cfg.free_space_weight
@@ -482,7 +492,7 @@ class SingulatePolicy(Policy):
                     reason += "" if start_free else ", hand start blocked"
                     reason += "" if corridor else ", a neighbour beside the path"
                     reason += "" if not j else ", off its middle"
-                    c = d * float(np.median(along)) + side * u
+                    c = d * centre_along + side * u
                     for rot in (turn, 0.0) if turn else (0.0,):
                         out.append(
                             PushCandidate(
@@ -569,7 +579,7 @@ def _free_distance(
     margin = DEFAULT_PUSH_CONFIG.workspace_margin_m
     along = moving @ d
     front = moving[along >= along.max() - 0.01]
-    edge = min(support.exit_distance(p, d, margin) for p in front[:: max(1, len(front) // 20)])
+    edge = support.min_exit_distance(front[:: max(1, len(front) // 20)], d, margin)
     if not len(others):
         return edge
     side = np.array([-d[1], d[0]])
@@ -617,27 +627,29 @@ def _end_gap(moving: np.ndarray, tree: cKDTree, shift: np.ndarray) -> float:
     return float(d.min())
 
 
-def _corridor_clear(others, back, end, u, d, side, cfg) -> bool:
+def _corridor_clear(
+    o_along: np.ndarray, o_across: np.ndarray, back: float, end: float, u: float, cfg
+) -> bool:
     """Whether the corridor the hand and wrist sweep (``corridor_half_width_m`` either
-    side of the lane ``u``, from behind the part to where its front ends) holds no point
-    of ``others``."""
-    if not len(others):
+    side of the lane ``u``, from behind the part to where its front ends) holds none of the
+    others' points, given as their coordinates along the push and across it."""
+    if not len(o_along):
         return True
-    along, across = others @ d, np.abs(others @ side - u)
+    along, across = o_along, np.abs(o_across - u)
     inside = (
         (along > back - cfg.hand_length_m) & (along < end) & (across < cfg.corridor_half_width_m)
     )
     return not inside.any()
 
 
-def _hand_fits(others: np.ndarray, back: float, u: float, d, side, cfg) -> bool:
+def _hand_fits(o_along: np.ndarray, o_across: np.ndarray, back: float, u: float, cfg) -> bool:
     """Whether the hand's footprint fits behind the pushed part: a ``hand_length_m`` by
     ``hand_width_m`` rectangle (either way round: the planner leads with either face) just
-    behind ``back`` along ``d``, centred on the lane ``u`` across it, holds no point of
-    ``others`` (plane coordinates)."""
-    if not len(others):
+    behind ``back`` along the push, centred on the lane ``u`` across it, holds none of the
+    others' points, given as their coordinates along the push and across it."""
+    if not len(o_along):
         return True
-    along, across = others @ d, np.abs(others @ side - u)
+    along, across = o_along, np.abs(o_across - u)
     gap = cfg.neighbour_clearance_m
     for length, width in (
         (cfg.hand_length_m, cfg.hand_width_m),

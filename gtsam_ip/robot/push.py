@@ -220,6 +220,23 @@ class SupportRect:
                 out = min(out, (-half - pos) / d)
         return max(out, 0.0)
 
+    def min_exit_distance(self, xy: np.ndarray, direction_xy: np.ndarray, margin: float) -> float:
+        """The least :meth:`exit_distance` of the plane points ``xy`` (N, 2), N >= 1, all
+        at once: along each axis the point nearest the side ahead decides (the same value,
+        bit for bit, as the least of the points' own)."""
+        hx, hy = self.size[0] / 2 - margin, self.size[1] / 2 - margin
+        if hx <= 0 or hy <= 0:
+            return -math.inf
+        xy = np.asarray(xy, dtype=np.float64)
+        out = math.inf
+        for axis, half in ((0, hx), (1, hy)):
+            d = direction_xy[axis]
+            if d > 1e-12:
+                out = min(out, (half - float(xy[:, axis].max())) / d)
+            elif d < -1e-12:
+                out = min(out, (-half - float(xy[:, axis].min())) / d)
+        return max(out, 0.0)
+
 
 @dataclass(frozen=True)
 class Obstacle:

@@ -65,6 +65,24 @@ def planner(robot):
 # ------------------------------------------------------------------------- the direction
 
 
+def test_the_least_exit_distance_of_many_points_is_each_points_own_least():
+    # min_exit_distance (all points at once) against exit_distance point by point, exactly:
+    # the policy's free space ahead relies on the two being the same.
+    support = table(size=(0.6, 1.0))
+    rng = np.random.default_rng(4)
+    for margin in (0.0, 0.03, 0.31):
+        for _ in range(50):
+            xy = rng.uniform([-0.35, -0.55], [0.35, 0.55], size=(int(rng.integers(1, 30)), 2))
+            a = rng.uniform(-math.pi, math.pi)
+            for d in (np.array([math.cos(a), math.sin(a)]), np.array([0.0, -1.0])):
+                each = min(support.exit_distance(p, d, margin) for p in xy)
+                assert support.min_exit_distance(xy, d, margin) == each
+    beyond = np.array([[0.2, 0.0]])  # already within the margin: it cannot move outwards
+    assert support.min_exit_distance(beyond, np.array([1.0, 0.0]), 0.2) == 0.0
+    assert support.min_exit_distance(beyond, np.array([-1.0, 0.0]), 0.2) > 0.0
+    assert support.min_exit_distance(beyond, np.array([1.0, 0.0]), 0.3) == -math.inf
+
+
 def test_potential_direction_on_constructed_layouts():
     support = table()
     centre = at(0.8, 0.0)  # the table's centre
