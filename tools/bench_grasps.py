@@ -19,39 +19,17 @@ Nothing is asserted; results belong in docs/benchmarks.md with this command.
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import json
 import os
-import subprocess
 import sys
-import tempfile
 import time
-from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
+from _against import REPO, module_at, print_summary, summarise  # noqa: E402
 
-REPO = Path(__file__).resolve().parent.parent
 DEFAULT_SCENES = ("cans_and_box", "three_objects", "plain_mug")
-
-
-def _module_at(rev: str):
-    """The detector module as it was at git revision ``rev``."""
-    src = subprocess.run(
-        ["git", "-C", str(REPO), "show", f"{rev}:gtsam_ip/grasping/antipodal.py"],
-        capture_output=True,
-        text=True,
-    )
-    if src.returncode != 0:
-        raise SystemExit(f"bench_grasps: cannot read the detector at {rev}: {src.stderr.strip()}")
-    path = Path(tempfile.mkdtemp(prefix="bench_grasps_")) / "antipodal_at_rev.py"
-    path.write_text(src.stdout)
-    spec = importlib.util.spec_from_file_location("antipodal_at_rev", path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses look their module up
-    spec.loader.exec_module(module)
-    return module
 
 
 def _record(scene_name: str, seed: int) -> list[dict]:
@@ -128,7 +106,11 @@ def main() -> int:
     sys.path.insert(0, str(REPO))
     from gtsam_ip.grasping import antipodal
 
-    other = _module_at(args.against) if args.against else None
+    other = (
+        module_at(args.against, "gtsam_ip/grasping/antipodal.py", "bench_grasps")
+        if args.against
+        else None
+    )
     calls = [c for s in args.scenes for c in _record(s, args.seed)]
     if not calls:
         print("bench_grasps: the episodes asked for no grasp proposal", file=sys.stderr)
@@ -147,21 +129,7 @@ def main() -> int:
             row["same"] = _same(out, out_against)
         rows.append(row)
 
-    ms = np.array([r["ms"] for r in rows])
-    summary = {
-        "proposals": len(rows),
-        "median_ms": round(float(np.median(ms)), 1),
-        "mean_ms": round(float(ms.mean()), 1),
-    }
-    if there is not None:
-        ms_a = np.array([r["ms_against"] for r in rows])
-        summary.update(
-            against=args.against,
-            median_ms_against=round(float(np.median(ms_a)), 1),
-            mean_ms_against=round(float(ms_a.mean()), 1),
-            ratio=round(float(ms.sum() / ms_a.sum()), 3),
-            same_candidates=sum(r["same"] for r in rows),
-        )
+    summary = summarise(rows, "proposals", args.against if there is not None else None)
     if args.json:
         print(json.dumps({"summary": summary, "rows": rows}))
         return 0
@@ -174,17 +142,7 @@ def main() -> int:
         if there is not None:
             line += f" {r['ms_against']:>14.1f} {str(r['same']):>5}"
         print(line)
-    print(
-        f"{summary['proposals']} proposals: median {summary['median_ms']} ms, "
-        f"mean {summary['mean_ms']} ms"
-    )
-    if there is not None:
-        print(
-            f"at {args.against}: median {summary['median_ms_against']} ms, mean "
-            f"{summary['mean_ms_against']} ms; ratio of the totals (this / {args.against}) "
-            f"{summary['ratio']}; the same candidates in {summary['same_candidates']} of "
-            f"{summary['proposals']}"
-        )
+    print_summary(summary, "proposals", "candidates")
     return 0
 
 

@@ -21,39 +21,17 @@ from __future__ import annotations
 import argparse
 import copy
 import dataclasses
-import importlib.util
 import json
 import os
-import subprocess
 import sys
-import tempfile
 import time
-from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
+from _against import REPO, module_at, print_summary, summarise  # noqa: E402
 
-REPO = Path(__file__).resolve().parent.parent
 DEFAULT_SCENES = ("cluster_four", "cans_and_box", "three_objects", "plain_mug")
-
-
-def _module_at(rev: str):
-    """The policy module as it was at git revision ``rev``."""
-    src = subprocess.run(
-        ["git", "-C", str(REPO), "show", f"{rev}:gtsam_ip/interaction/policies.py"],
-        capture_output=True,
-        text=True,
-    )
-    if src.returncode != 0:
-        raise SystemExit(f"bench_policy: cannot read the policy at {rev}: {src.stderr.strip()}")
-    path = Path(tempfile.mkdtemp(prefix="bench_policy_")) / "policies_at_rev.py"
-    path.write_text(src.stdout)
-    spec = importlib.util.spec_from_file_location("policies_at_rev", path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses look their module up
-    spec.loader.exec_module(module)
-    return module
 
 
 def _record(scene_name: str, seed: int) -> list[dict]:
@@ -137,7 +115,11 @@ def main() -> int:
     from gtsam_ip.interaction import policies
     from gtsam_ip.interaction.config import InteractionConfig
 
-    other = _module_at(args.against) if args.against else None
+    other = (
+        module_at(args.against, "gtsam_ip/interaction/policies.py", "bench_policy")
+        if args.against
+        else None
+    )
     calls = [c for s in args.scenes for c in _record(s, args.seed)]
     if not calls:
         print("bench_policy: the episodes made no decision", file=sys.stderr)
@@ -157,21 +139,7 @@ def main() -> int:
             row["same"] = _same(out, out_against)
         rows.append(row)
 
-    ms = np.array([r["ms"] for r in rows])
-    summary = {
-        "decisions": len(rows),
-        "median_ms": round(float(np.median(ms)), 1),
-        "mean_ms": round(float(ms.mean()), 1),
-    }
-    if there is not None:
-        ms_a = np.array([r["ms_against"] for r in rows])
-        summary.update(
-            against=args.against,
-            median_ms_against=round(float(np.median(ms_a)), 1),
-            mean_ms_against=round(float(ms_a.mean()), 1),
-            ratio=round(float(ms.sum() / ms_a.sum()), 3),
-            same_decisions=sum(r["same"] for r in rows),
-        )
+    summary = summarise(rows, "decisions", args.against if there is not None else None)
     if args.json:
         print(json.dumps({"summary": summary, "rows": rows}))
         return 0
@@ -184,17 +152,7 @@ def main() -> int:
         if there is not None:
             line += f" {r['ms_against']:>14.1f} {str(r['same']):>5}"
         print(line)
-    print(
-        f"{summary['decisions']} decisions: median {summary['median_ms']} ms, "
-        f"mean {summary['mean_ms']} ms"
-    )
-    if there is not None:
-        print(
-            f"at {args.against}: median {summary['median_ms_against']} ms, mean "
-            f"{summary['mean_ms_against']} ms; ratio of the totals (this / {args.against}) "
-            f"{summary['ratio']}; the same decisions in {summary['same_decisions']} of "
-            f"{summary['decisions']}"
-        )
+    print_summary(summary, "decisions", "decisions")
     return 0
 
 
