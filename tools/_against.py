@@ -8,6 +8,8 @@ import importlib.util
 import subprocess
 import sys
 import tempfile
+import time
+from collections.abc import Callable
 from pathlib import Path
 from types import ModuleType
 
@@ -32,6 +34,35 @@ def module_at(rev: str, relpath: str, tool: str) -> ModuleType:
     sys.modules[spec.name] = module  # dataclasses look their module up
     spec.loader.exec_module(module)
     return module
+
+
+def best_of(repeats: int, run: Callable, prepare: Callable[[], tuple] = tuple):
+    """The least wall time (ms) of ``repeats`` calls of ``run(*prepare())``, ``prepare``
+    untimed (fresh inputs for a call that changes them), and the last call's output."""
+    best, out = float("inf"), None
+    for _ in range(repeats):
+        args = prepare()
+        t = time.perf_counter()
+        out = run(*args)
+        best = min(best, time.perf_counter() - t)
+    return best * 1e3, out
+
+
+def print_table(rows: list[dict], columns: list[tuple[str, str, int]], against: str | None):
+    """One line a row: its ``columns`` (key, header, width), its time, and with ``against``
+    the time at that revision and whether the two agreed."""
+    head = f"{columns[0][1]:<{columns[0][2]}}" + "".join(f" {h:>{w}}" for _, h, w in columns[1:])
+    head += f" {'ms':>8}"
+    if against is not None:
+        head += f" {'ms ' + against[:10]:>14} {'same':>5}"
+    print(head)
+    for r in rows:
+        key, _, width = columns[0]
+        line = f"{r[key]:<{width}}" + "".join(f" {r[k]:>{w}}" for k, _, w in columns[1:])
+        line += f" {r['ms']:>8.1f}"
+        if against is not None:
+            line += f" {r['ms_against']:>14.1f} {str(r['same']):>5}"
+        print(line)
 
 
 def summarise(rows: list[dict], noun: str, against: str | None) -> dict:

@@ -22,12 +22,11 @@ import argparse
 import json
 import os
 import sys
-import time
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
-from _against import REPO, module_at, print_summary, summarise  # noqa: E402
+from _against import REPO, best_of, module_at, print_summary, print_table, summarise  # noqa: E402
 
 DEFAULT_SCENES = ("cans_and_box", "three_objects", "plain_mug")
 
@@ -76,14 +75,12 @@ def _record(scene_name: str, seed: int) -> list[dict]:
 
 
 def _time(detector, c: dict, repeats: int):
-    best, out = float("inf"), None
-    for _ in range(repeats):
-        t = time.perf_counter()
-        out = detector.propose(
+    return best_of(
+        repeats,
+        lambda: detector.propose(
             c["points"], c["support"], c["gripper"], c["obstacles"], c["seed"], c["accept"]
-        )
-        best = min(best, time.perf_counter() - t)
-    return best * 1e3, out
+        ),
+    )
 
 
 def _same(a, b) -> bool:
@@ -133,15 +130,8 @@ def main() -> int:
     if args.json:
         print(json.dumps({"summary": summary, "rows": rows}))
         return 0
-    head = f"{'scene':<16} {'points':>7} {'cands':>6} {'ms':>8}"
-    if there is not None:
-        head += f" {'ms ' + args.against[:10]:>14} {'same':>5}"
-    print(head)
-    for r in rows:
-        line = f"{r['scene']:<16} {r['points']:>7} {r['candidates']:>6} {r['ms']:>8.1f}"
-        if there is not None:
-            line += f" {r['ms_against']:>14.1f} {str(r['same']):>5}"
-        print(line)
+    columns = [("scene", "scene", 16), ("points", "points", 7), ("candidates", "cands", 6)]
+    print_table(rows, columns, args.against if there is not None else None)
     print_summary(summary, "proposals", "candidates")
     return 0
 

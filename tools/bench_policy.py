@@ -24,12 +24,11 @@ import dataclasses
 import json
 import os
 import sys
-import time
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
-from _against import REPO, module_at, print_summary, summarise  # noqa: E402
+from _against import REPO, best_of, module_at, print_summary, print_table, summarise  # noqa: E402
 
 DEFAULT_SCENES = ("cluster_four", "cans_and_box", "three_objects", "plain_mug")
 
@@ -73,14 +72,16 @@ def _as_module_memory(memory, module):
 
 
 def _time(policy, c: dict, repeats: int, module=None):
-    best, out = float("inf"), None
-    for _ in range(repeats):
-        scene, rng = c["scene"], copy.deepcopy(c["rng"])
-        memory = _as_module_memory(copy.deepcopy(c["memory"]), module)
-        t = time.perf_counter()
-        out = policy.decide(scene, memory, rng)
-        best = min(best, time.perf_counter() - t)
-    return best * 1e3, out
+    # A decision changes its memory and generator: each call gets fresh copies.
+    return best_of(
+        repeats,
+        policy.decide,
+        lambda: (
+            c["scene"],
+            _as_module_memory(copy.deepcopy(c["memory"]), module),
+            copy.deepcopy(c["rng"]),
+        ),
+    )
 
 
 def _same_value(a, b) -> bool:
@@ -143,15 +144,8 @@ def main() -> int:
     if args.json:
         print(json.dumps({"summary": summary, "rows": rows}))
         return 0
-    head = f"{'scene':<16} {'hyps':>5} {'cands':>6} {'ms':>8}"
-    if there is not None:
-        head += f" {'ms ' + args.against[:10]:>14} {'same':>5}"
-    print(head)
-    for r in rows:
-        line = f"{r['scene']:<16} {r['hypotheses']:>5} {r['candidates']:>6} {r['ms']:>8.1f}"
-        if there is not None:
-            line += f" {r['ms_against']:>14.1f} {str(r['same']):>5}"
-        print(line)
+    columns = [("scene", "scene", 16), ("hypotheses", "hyps", 5), ("candidates", "cands", 6)]
+    print_table(rows, columns, args.against if there is not None else None)
     print_summary(summary, "decisions", "decisions")
     return 0
 
