@@ -435,7 +435,7 @@ class SingulatePolicy(Policy):
                 side = np.array([-d[1], d[0]])
                 along, across = xy @ d, xy @ side
                 rest_along, rest_across = rest_xy @ d, rest_xy @ side  # for every lane below
-                free = _free_distance(xy, rest_xy, d, support, cfg)
+                free = _free_along(xy, along, across, rest_along, rest_across, d, support, cfg)
                 blocked = free < cfg.min_push_distance_m
                 distance = cfg.push_distance_m if blocked else min(cfg.push_distance_m, free)
                 back, front = float(along.min()), float(along.max())
@@ -454,10 +454,9 @@ class SingulatePolicy(Policy):
                         continue
                     start = d * (back - cfg.hand_length_m / 2) + side * u
                     start_base = support.from_plane(start)
-                    start_free = _hand_fits(rest_along, rest_across, back, u, cfg)
-                    corridor = _corridor_clear(
-                        rest_along, rest_across, back, front + distance, u, cfg
-                    )
+                    off = np.abs(rest_across - u)  # the others' distances from the lane
+                    start_free = _hand_fits(rest_along, off, back, cfg)
+                    corridor = _corridor_clear(rest_along, off, back, front + distance, cfg)
                     score = priority
                     score += (
                         cfg.free_space_weight
@@ -574,18 +573,32 @@ def _free_distance(
     neighbours): it is met when the lane's front reaches it. A neighbour touching the part's
     back is left behind by the push, even where the two footprints overlap by a cell (models
     are not exact; the footprints are on that grid); one deeper in is in the way."""
+    side = np.array([-d[1], d[0]])
+    return _free_along(
+        moving, moving @ d, moving @ side, others @ d, others @ side, d, support, cfg
+    )
+
+
+def _free_along(
+    moving: np.ndarray,
+    along: np.ndarray,
+    across: np.ndarray,
+    o_along: np.ndarray,
+    o_across: np.ndarray,
+    d: np.ndarray,
+    support: SupportRect,
+    cfg: InteractionConfig,
+) -> float:
+    """:func:`_free_distance` given the moving points' and the others' coordinates along
+    ``d`` and across it (the caller has them for every lane of the push)."""
     from gtsam_ip.robot.config import DEFAULT_PUSH_CONFIG
 
     margin = DEFAULT_PUSH_CONFIG.workspace_margin_m
-    along = moving @ d
     front = moving[along >= along.max() - 0.01]
     edge = support.min_exit_distance(front[:: max(1, len(front) // 20)], d, margin)
-    if not len(others):
+    if not len(o_along):
         return edge
-    side = np.array([-d[1], d[0]])
-    across = moving @ side
     clear, tol, cell = cfg.neighbour_clearance_m, cfg.shear_tolerance_m, cfg.footprint_cell_m
-    o_across, o_along = others @ side, others @ d
     path = (o_across > across.min() + tol) & (o_across < across.max() - tol)
     path &= o_along > along.min()
     if not path.any():
@@ -627,29 +640,27 @@ def _end_gap(moving: np.ndarray, tree: cKDTree, shift: np.ndarray) -> float:
     return float(d.min())
 
 
-def _corridor_clear(
-    o_along: np.ndarray, o_across: np.ndarray, back: float, end: float, u: float, cfg
-) -> bool:
+def _corridor_clear(o_along: np.ndarray, o_off: np.ndarray, back: float, end: float, cfg) -> bool:
     """Whether the corridor the hand and wrist sweep (``corridor_half_width_m`` either
-    side of the lane ``u``, from behind the part to where its front ends) holds none of the
-    others' points, given as their coordinates along the push and across it."""
+    side of the lane, from behind the part to where its front ends) holds none of the
+    others' points, given as their coordinates along the push and distances from the lane."""
     if not len(o_along):
         return True
-    along, across = o_along, np.abs(o_across - u)
+    along, across = o_along, o_off
     inside = (
         (along > back - cfg.hand_length_m) & (along < end) & (across < cfg.corridor_half_width_m)
     )
     return not inside.any()
 
 
-def _hand_fits(o_along: np.ndarray, o_across: np.ndarray, back: float, u: float, cfg) -> bool:
+def _hand_fits(o_along: np.ndarray, o_off: np.ndarray, back: float, cfg) -> bool:
     """Whether the hand's footprint fits behind the pushed part: a ``hand_length_m`` by
     ``hand_width_m`` rectangle (either way round: the planner leads with either face) just
-    behind ``back`` along the push, centred on the lane ``u`` across it, holds none of the
-    others' points, given as their coordinates along the push and across it."""
+    behind ``back`` along the push, centred on the lane, holds none of the others' points,
+    given as their coordinates along the push and distances from the lane."""
     if not len(o_along):
         return True
-    along, across = o_along, np.abs(o_across - u)
+    along, across = o_along, o_off
     gap = cfg.neighbour_clearance_m
     for length, width in (
         (cfg.hand_length_m, cfg.hand_width_m),

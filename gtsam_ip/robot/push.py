@@ -208,22 +208,14 @@ class SupportRect:
         within ``margin`` of the boundary (moving outwards; a point already that close may
         move inwards). 0 when it cannot move at all, -inf when the rectangle is smaller than
         the margins."""
-        hx, hy = self.size[0] / 2 - margin, self.size[1] / 2 - margin
-        if hx <= 0 or hy <= 0:
-            return -math.inf
-        x, y = float(xy[0]), float(xy[1])
-        out = math.inf
-        for pos, half, d in ((x, hx, direction_xy[0]), (y, hy, direction_xy[1])):
-            if d > 1e-12:
-                out = min(out, (half - pos) / d)
-            elif d < -1e-12:
-                out = min(out, (-half - pos) / d)
-        return max(out, 0.0)
+        point = np.asarray(xy, dtype=np.float64).reshape(1, 2)
+        return self.min_exit_distance(point, direction_xy, margin)
 
     def min_exit_distance(self, xy: np.ndarray, direction_xy: np.ndarray, margin: float) -> float:
         """The least :meth:`exit_distance` of the plane points ``xy`` (N, 2), N >= 1, all
         at once: along each axis the point nearest the side ahead decides (the same value,
-        bit for bit, as the least of the points' own)."""
+        bit for bit, as the least of the points' own: each axis' distance falls as the
+        point nears the side)."""
         hx, hy = self.size[0] / 2 - margin, self.size[1] / 2 - margin
         if hx <= 0 or hy <= 0:
             return -math.inf
